@@ -1,0 +1,96 @@
+"""Depth sensor models.
+
+``kinect_depth``: the "real" camera, a Kinect-360-like structured-light sensor. This is NOT the
+noise the networks are trained with. Its numbers:
+- axial noise sigma_z(z, theta) = 1.2 mm + 1.9 mm * (z - 0.4 m)^2 / m^2, growing with the
+  incidence angle theta as 0.1 mm / sqrt(z) * theta^2 / (pi/2 - theta)^2 (Nguyen, Izadi and
+  Lovell 2012, "Modeling Kinect sensor noise for improved 3D reconstruction and tracking");
+- lateral noise of about 0.8 px (same paper), applied by jittering where each pixel samples;
+- quantisation: the Kinect measures disparity in 1/8 px steps with a 7.5 cm baseline and a
+  580 px focal length, so depth comes in steps of z^2 / (8 * 580 * 0.075) m (Khoshelham and
+  Elberink 2012: about 2.9 mm at 1 m), and readings end at the 0.8-4 m range;
+- missing pixels: the IR projector sits 7.5 cm beside the camera, so a band on the far side of
+  every depth discontinuity is in its shadow (dropped where the depth jumps by more than 2 cm
+  within 3 px), surfaces seen at grazing angles beyond 78 deg return nothing, and 0.5 % of the
+  remaining pixels drop out at random.
+
+``paper_noise``: the paper's noise for simulated views, y' = alpha * y + eps with
+alpha ~ Gamma(k=5000, scale=0.0002) and eps a zero-mean Gaussian-process field of
+sigma = 0.001 m and bandwidth l = 6 px, made as in Dex-Net by upsampling a coarse grid of
+independent Gaussian samples (one every l pixels) with cubic splines.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from scenegrasp.sim.camera import Intrinsics, backproject
+
+KINECT_BASELINE, KINECT_DISPARITY_FOCAL, KINECT_SUBPIXEL = 0.075, 580.0, 8.0
+KINECT_RANGE = (0.8, 4.0)  # m
+SHADOW_JUMP, SHADOW_WIDTH = 0.02, 3  # m, px
+GRAZING_LIMIT = np.deg2rad(78.0)
+DROPOUT = 0.005
+LATERAL_PX = 0.8
+
+PAPER_GAMMA_SHAPE, PAPER_GAMMA_SCALE = 5000.0, 0.0002
+PAPER_GP_SIGMA, PAPER_GP_BANDWIDTH = 0.001, 6.0
+
+
+def incidence_angles(depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """(H, W) angle (rad) between each pixel's viewing ray and its surface normal (from depth gradients)."""
+    pts = backproject(depth, intr).astype(np.float64)
+    du = np.gradient(pts, axis=1)
+    dv = np.gradient(pts, axis=0)
+    normals = np.cross(du, dv)
+    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
+    normals = np.divide(normals, norm, out=np.zeros_like(normals), where=norm > 0)
+    rays = pts / np.maximum(np.linalg.norm(pts, axis=-1, keepdims=True), 1e-9)
+    return np.arccos(np.clip(np.abs(np.sum(normals * rays, axis=-1)), 0.0, 1.0))
+
+
+def kinect_depth(depth: np.ndarray, intr: Intrinsics, rng: np.random.Generator) -> np.ndarray:
+    """Clean rendered depth (H, W) m -> what a Kinect 360 would report (0 = no reading)."""
+    valid = depth > 0
+    theta = np.where(valid, incidence_angles(depth, intr), 0.0)
+    # lateral noise: sample the clean image at jittered positions (nearest pixel)
+    h, w = depth.shape
+    v, u = np.indices(depth.shape)
+    uj = np.clip(np.rint(u + rng.normal(0, LATERAL_PX, depth.shape)), 0, w - 1).astype(int)
+    vj = np.clip(np.rint(v + rng.normal(0, LATERAL_PX, depth.shape)), 0, h - 1).astype(int)
+    z = depth[vj, uj].astype(np.float64)
+    theta = theta[vj, uj]
+    valid = z > 0
+    # axial noise
+    safe_theta = np.minimum(theta, np.pi / 2 - 1e-3)
+    sigma = 0.0012 + 0.0019 * (z - 0.4) ** 2 + 0.0001 / np.sqrt(np.maximum(z, 1e-3)) * safe_theta ** 2 / (np.pi / 2 - safe_theta) ** 2
+    z = z + rng.normal(0.0, 1.0, z.shape) * sigma
+    # disparity quantisation
+    fb = KINECT_DISPARITY_FOCAL * KINECT_BASELINE
+    disparity = np.round(fb / np.maximum(z, 1e-3) * KINECT_SUBPIXEL) / KINECT_SUBPIXEL
+    z = fb / np.maximum(disparity, 1e-6)
+    # missing readings: projector shadow beyond jumps, grazing angles, range, random dropout
+    nearer_left = ndimage.minimum_filter1d(np.where(valid, depth, np.inf), size=SHADOW_WIDTH + 1, axis=1, origin=SHADOW_WIDTH // 2)
+    shadow = valid & (depth - nearer_left > SHADOW_JUMP)
+    missing = (~valid | shadow[vj, uj] | (theta > GRAZING_LIMIT) | (z < KINECT_RANGE[0]) | (z > KINECT_RANGE[1])
+               | (rng.random(z.shape) < DROPOUT))
+    return np.where(missing, 0.0, z).astype(np.float32)
+
+
+def gp_noise(shape: tuple[int, int], sigma: float, bandwidth: float, rng: np.random.Generator) -> np.ndarray:
+    """(H, W) smooth zero-mean noise: N(0, sigma^2) on a grid one sample every ``bandwidth`` px, cubic-upsampled."""
+    h, w = shape
+    gh, gw = int(np.ceil(h / bandwidth)) + 1, int(np.ceil(w / bandwidth)) + 1
+    coarse = rng.normal(0.0, sigma, (gh, gw))
+    fine = ndimage.zoom(coarse, (bandwidth, bandwidth), order=3, mode="nearest", grid_mode=True)
+    return fine[:h, :w]
+
+
+def paper_noise(depth: np.ndarray, rng: np.random.Generator, gamma_shape: float = PAPER_GAMMA_SHAPE,
+                gamma_scale: float = PAPER_GAMMA_SCALE, gp_sigma: float = PAPER_GP_SIGMA,
+                gp_bandwidth: float = PAPER_GP_BANDWIDTH) -> np.ndarray:
+    """The paper's simulated-view noise on depth (H, W) m; pixels without a reading stay 0."""
+    alpha = rng.gamma(gamma_shape, gamma_scale)
+    noisy = alpha * depth + gp_noise(depth.shape, gp_sigma, gp_bandwidth, rng)
+    return np.where(depth > 0, noisy, 0.0).astype(np.float32)
