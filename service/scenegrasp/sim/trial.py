@@ -99,9 +99,10 @@ def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPEN
 
     motion = _Motion(world)
     motion.run(approach_q, STANDOFF / APPROACH_SPEED)
+    motion.hold(0.3)  # let the hand settle on the grasp pose
     if world.table_geom in {other for _, other in world.hand_contacts()}:
         return _finish(world, False, "hand hit the table on approach", None, motion)
-    world.data.actuator("gripper").ctrl = 0.0
+    world.data.actuator("gripper").ctrl = -hand.MAX_OPENING / 2  # squeeze with the full finger force
     motion.hold(0.6)
     held = _held_object(world)
     if held is None:

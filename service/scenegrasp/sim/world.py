@@ -68,7 +68,7 @@ def _hand_xml() -> str:
                     f'<joint name="finger_{name}" type="slide" axis="0 {side} 0" range="0 {hand.MAX_OPENING / 2}" damping="5" armature="0.1"/>'
                     f'<inertial pos="0 0 0" mass="0.015" diaginertia="1e-5 1e-5 1e-5"/>'
                     f'<geom name="finger_{name}" type="box" size="{_floats(f_h)}" {pad}/></body>')
-    slide = 'type="slide" damping="200" armature="1" range="-1 1"'
+    slide = 'type="slide" damping="300" armature="1" range="-1 1"'
     return f"""
     <body name="hand_base" pos="{_floats(PARKED)}">
       <body name="hand_bx" gravcomp="1"><inertial pos="0 0 0" mass="0.01" diaginertia="1e-5 1e-5 1e-5"/>
@@ -89,9 +89,10 @@ def _hand_xml() -> str:
 
 
 def _actuators_xml() -> str:
-    out = "".join(f'<position name="{j}" joint="{j}" kp="3000" ctrlrange="-1 1"/>' for j in HAND_JOINTS[:3])
+    out = "".join(f'<position name="{j}" joint="{j}" kp="10000" ctrlrange="-1 1"/>' for j in HAND_JOINTS[:3])
     out += '<position name="hand_roll" joint="hand_roll" kp="300" ctrlrange="-4 4"/>'
-    out += (f'<position name="gripper" joint="finger_left" kp="2000" ctrlrange="0 {hand.MAX_OPENING / 2}" '
+    # the set-point may go below zero so that a closing gripper squeezes with its full force
+    out += (f'<position name="gripper" joint="finger_left" kp="2000" ctrlrange="{-hand.MAX_OPENING / 2} {hand.MAX_OPENING / 2}" '
             f'forcerange="{-hand.FINGER_FORCE} {hand.FINGER_FORCE}"/>')
     return out
 
@@ -111,7 +112,7 @@ def build_xml(objects: list[ObjectModel], with_hand: bool = True, with_box: bool
     assets, bodies = zip(*[_object_xml(i, o) for i, o in enumerate(objects)]) if objects else ((), ())
     return f"""<mujoco model="scenegrasp">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"><flag multiccd="enable"/></option>
   <visual><global offwidth="{MAX_RENDER[0]}" offheight="{MAX_RENDER[1]}"/><map znear="0.01" zfar="20"/></visual>
   <asset>{"".join(assets)}</asset>
   <worldbody>

@@ -1,0 +1,1 @@
+"""The benchmark: planners, the single-object and clutter protocols, and the report."""

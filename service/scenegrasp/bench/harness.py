@@ -1,0 +1,130 @@
+"""The benchmark protocols (REFERENCE section 1 and 4).
+
+single: each object at the workspace centre, the real camera at each angle to the table; at
+angles below 90 deg every one of ``orientations`` paper yaws (0, 72, ... deg), at 90 deg one;
+the planner's best grasp is executed with the full trial (lift, move back, rotate +-90 deg).
+
+clutter: the paper's protocol ("box": 6 objects dropped from a box that is then removed, camera
+at 45 deg, a budget of 12 grasps, no rotation, clearance rate) and VGN's ("packed" and "pile",
+5 objects: a round ends when the table is clear, no grasp is proposed or after 2 consecutive
+failures; grasp success rate and declutter rate).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+from tqdm import tqdm
+
+from scenegrasp.bench.planners import Planner
+from scenegrasp.grasping.grasp import Grasp
+from scenegrasp.objects import ObjectModel
+from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+from scenegrasp.sim.scenes import PAPER_YAWS_DEG, capture, clutter_scene, place_single
+from scenegrasp.sim.trial import run_trial
+from scenegrasp.sim.world import World
+
+CLUTTER_BUDGET, VGN_MAX_FAILURES = 12, 2
+
+
+@dataclass
+class Trial:
+    planner: str
+    object: str
+    angle: float
+    orientation: float
+    success: bool
+    reason: str
+    planning_time_s: float
+    trial_wall_s: float
+    scene: int = -1
+    attempt: int = -1
+    grasp: dict | None = None
+
+
+def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool) -> tuple[Grasp | None, object, float, float]:
+    t0 = time.perf_counter()
+    grasps = planner.plan(frame)
+    planning = time.perf_counter() - t0
+    if not grasps:
+        return None, None, planning, 0.0
+    t1 = time.perf_counter()
+    result = run_trial(world, grasps[0].pose, grasps[0].width, rotate=rotate, remove_on_success=remove)
+    return grasps[0], result, planning, time.perf_counter() - t1
+
+
+def single_trial_plan(angles: list[float], orientations: int) -> list[tuple[float, float]]:
+    """(angle, yaw) pairs of the paper's single-object protocol, in degrees."""
+    plan = []
+    for angle in angles:
+        yaws = [0] if angle >= 90 else list(PAPER_YAWS_DEG[:orientations])
+        plan += [(angle, yaw) for yaw in yaws]
+    return plan
+
+
+def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float], orientations: int,
+               seed: int = 0, on_view=None) -> list[Trial]:
+    """Every (object, angle, yaw) trial; ``on_view(trial, frame, grasp)`` sees each executed view."""
+    trials = []
+    pairs = single_trial_plan(angles, orientations)
+    bar = tqdm(total=len(objects) * len(pairs), desc=f"single/{planner.name}", unit="trial")
+    for k, obj in enumerate(objects):
+        world = World.build([obj])
+        with DepthRenderer(world) as renderer:
+            for angle, yaw in pairs:
+                mujoco.mj_resetData(world.model, world.data)
+                world.park_hand()
+                place_single(world, 0, np.deg2rad(yaw))
+                rng = np.random.default_rng([seed, k, int(angle), int(yaw)])
+                frame = capture(world, renderer, real_camera_pose(angle), KINECT, rng)
+                grasp, result, planning, wall = _execute(world, planner, frame, rotate=True, remove=False)
+                trial = Trial(planner.name, obj.name, angle, yaw, bool(result and result.success),
+                              result.reason if result else "no grasp proposed", planning, wall,
+                              grasp=grasp.to_dict() if grasp else None)
+                trials.append(trial)
+                if on_view:
+                    on_view(trial, frame, grasp)
+                bar.update()
+                bar.set_postfix(success=f"{np.mean([t.success for t in trials]):.2f}")
+    bar.close()
+    return trials
+
+
+def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed: int = 0, mode: str = "box",
+                angle: float = 45.0, on_view=None) -> list[Trial]:
+    """Clutter rounds; mode "box" follows the paper, "packed"/"pile" follow VGN (see module doc)."""
+    trials = []
+    vgn = mode in ("packed", "pile")
+    for s in tqdm(range(scenes), desc=f"clutter-{mode}/{planner.name}", unit="scene"):
+        world = clutter_scene(objects, seed + s, mode)
+        failures = 0
+        with DepthRenderer(world) as renderer:
+            for attempt in range(CLUTTER_BUDGET if not vgn else 4 * len(objects)):
+                for i in world.present():  # objects that fell off the table are out
+                    if world.object_pose(i)[2, 3] < -0.05:
+                        world.remove_object(i)
+                if not world.present():
+                    break
+                rng = np.random.default_rng([seed, s, attempt])
+                frame = capture(world, renderer, real_camera_pose(angle), KINECT, rng)
+                grasp, result, planning, wall = _execute(world, planner, frame, rotate=False, remove=True)
+                trial = Trial(planner.name, world.objects[result.object_id].name if result and result.object_id is not None else "",
+                              angle, 0.0, bool(result and result.success), result.reason if result else "no grasp proposed",
+                              planning, wall, scene=s, attempt=attempt, grasp=grasp.to_dict() if grasp else None)
+                trials.append(trial)
+                if on_view:
+                    on_view(trial, frame, grasp)
+                if grasp is None and vgn:
+                    break
+                failures = 0 if trial.success else failures + 1
+                if vgn and failures >= VGN_MAX_FAILURES:
+                    break
+                world.settle(max_seconds=1.0)
+    return trials
+
+
+def trials_to_dicts(trials: list[Trial]) -> list[dict]:
+    return [asdict(t) for t in trials]

@@ -1,0 +1,94 @@
+"""Planners plug into the benchmark through one interface: a frame in, ranked grasps out.
+
+- ``oracle``: analytic robust quality on the true meshes at their true poses (the frame's
+  ground truth): the upper bound of what a planner could do with this hand. Grasps are ranked
+  by quality minus COM_WEIGHT times the distance of the grasp centre from the object's centre
+  of mass: force closure ignores gravity, but a grasp far from the centre of mass lets a heavy
+  object pivot out of the pads when it is lifted and turned.
+- ``naive``: a top-down grasp at each segmented object's centroid, jaws across its narrow side
+  (the minor principal axis of its points seen from above): the floor. It sees only the depth.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from scenegrasp.frame import Frame
+from scenegrasp.grasping.analytic import plan_on_meshes
+from scenegrasp.grasping.grasp import Grasp, top_down_pose
+from scenegrasp.objects import ObjectModel, load_by_name
+from scenegrasp.perception import object_points, segment
+from scenegrasp.sim import hand
+
+
+class Planner(Protocol):
+    name: str
+
+    def plan(self, frame: Frame) -> list[Grasp]:
+        """Ranked grasps (best first) in the world frame."""
+
+
+class OraclePlanner:
+    name = "oracle"
+    COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the centre of mass
+
+    def __init__(self, objects: list[ObjectModel] | None = None, seed: int = 0, n_points: int = 300):
+        self._objects = {o.name: o for o in objects or []}
+        self._rng = np.random.default_rng(seed)
+        self.n_points = n_points
+
+    def _object(self, name: str) -> ObjectModel:
+        if name not in self._objects:
+            self._objects[name] = load_by_name(name)
+        return self._objects[name]
+
+    def plan(self, frame: Frame) -> list[Grasp]:
+        names, poses = frame.gt.get("object_names"), frame.gt.get("object_poses")
+        if names is None or poses is None:
+            raise ValueError("the oracle needs a simulated frame with gt_object_names and gt_object_poses")
+        ids = frame.gt.get("object_ids", np.arange(len(names)))
+        meshes = []
+        for name, pose in zip(names, poses):
+            mesh = self._object(str(name)).mesh.copy()
+            mesh.apply_transform(pose)
+            meshes.append(mesh)
+        grasps = plan_on_meshes(meshes, self._rng, n_points=self.n_points)
+        coms = np.array([(m if m.is_watertight else m.convex_hull).center_mass for m in meshes])
+        com_distance = np.linalg.norm(coms[grasps.object_ids] - grasps.poses[:, :3, 3], axis=1)
+        score = grasps.quality - self.COM_WEIGHT * com_distance
+        order = [g for g in np.argsort(-score, kind="stable") if grasps.quality[g] > 0]
+        return [Grasp(grasps.poses[g], float(grasps.widths[g]), float(grasps.quality[g]),
+                      int(ids[grasps.object_ids[g]]), "oracle") for g in order[:50]]
+
+
+class NaivePlanner:
+    name = "naive"
+    GRASP_BELOW_TOP = 0.02  # m, TCP this far below the object's highest point
+
+    def plan(self, frame: Frame) -> list[Grasp]:
+        points, _ = object_points(frame)
+        out = []
+        for rank, region in enumerate(segment(points)):
+            pts = points[region]
+            xy = pts[:, :2] - pts[:, :2].mean(axis=0)
+            _, evecs = np.linalg.eigh(np.cov(xy.T))
+            minor = evecs[:, 0]
+            extent = np.ptp(xy @ minor)
+            top = np.percentile(pts[:, 2], 98)
+            z = max(top - self.GRASP_BELOW_TOP, hand.FINGERTIP_BEYOND_TCP + 0.004)  # fingertips clear the table
+            centre = np.r_[pts[:, :2].mean(axis=0), z]
+            out.append(Grasp(top_down_pose(centre, minor), float(min(extent, hand.MAX_OPENING)),
+                             1.0 / (rank + 1), -1, "naive"))
+        return out
+
+
+def make_planner(name: str, objects: list[ObjectModel], seed: int = 0) -> Planner:
+    if name == "oracle":
+        return OraclePlanner(objects, seed)
+    if name == "naive":
+        return NaivePlanner()
+    if name in ("fcgqcnn", "stg", "sag", "sag-top", "sag-all"):
+        raise NotImplementedError(f"planner {name!r} is not built yet (grasp network and scene-completion issues)")
+    raise ValueError(f"unknown planner {name!r}: use oracle or naive")

@@ -1,0 +1,218 @@
+"""results.json, report.md (the paper's Table I / II layout beside the paper's numbers) and
+PNGs (per-object success, the paper's Fig. 5; example views with the executed grasp drawn);
+one-sided Wilcoxon signed-rank tests between planners on paired per-object (or per-scene) rates.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from itertools import permutations
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.stats import wilcoxon  # noqa: E402
+
+from scenegrasp.geometry import invert, transform_points  # noqa: E402
+from scenegrasp.sim import hand  # noqa: E402
+
+PAPER_SINGLE = {"FC-GQ-CNN (paper)": {90: 69.23, 45: 40.00, 30: 49.23, "mean": 46.85},
+                "STG (paper)": {90: 69.23, 45: 66.15, 30: 67.69, "mean": 67.13},
+                "SAG (paper)": {90: 61.54, 45: 58.46, 30: 55.38, "mean": 57.34}}
+PAPER_CLUTTER = {"FC-GQ-CNN (paper)": 58.33, "STG (paper)": 98.33, "SAG (paper)": 88.33}
+VGN_TABLE = {"VGN": (74.5, 79.2, 60.7, 44.0), "GIGA": (83.5, 84.3, 69.3, 49.8), "GIGA-HR": (87.9, 86.0, 69.8, 51.1)}
+
+
+def summarise_single(trials: list[dict]) -> dict:
+    """summary[planner][angle] and summary[planner]["mean"]: success rates in [0, 1]."""
+    out: dict = defaultdict(dict)
+    by = defaultdict(list)
+    for t in trials:
+        by[(t["planner"], t["angle"])].append(t["success"])
+        by[(t["planner"], "mean")].append(t["success"])
+    for (planner, angle), values in by.items():
+        out[planner][angle if angle == "mean" else _angle_key(angle)] = float(np.mean(values))
+    return dict(out)
+
+
+def summarise_clutter(trials: list[dict], n_objects: int) -> dict:
+    """Per planner: clearance (removed / placed), grasp success rate, mean over scenes."""
+    out = {}
+    for planner in sorted({t["planner"] for t in trials}):
+        mine = [t for t in trials if t["planner"] == planner]
+        scenes = sorted({t["scene"] for t in mine})
+        cleared = [sum(t["success"] for t in mine if t["scene"] == s) / n_objects for s in scenes]
+        out[planner] = {"clearance": float(np.mean(cleared)), "mean": float(np.mean(cleared)),
+                        "grasp_success_rate": float(np.mean([t["success"] for t in mine])),
+                        "attempts": len(mine), "scenes": len(scenes), "per_scene_clearance": cleared}
+    return out
+
+
+def _angle_key(angle) -> str:
+    return str(int(angle)) if float(angle).is_integer() else str(angle)
+
+
+def per_object(trials: list[dict]) -> dict[str, dict[str, float]]:
+    """rate[planner][object] over all angles and yaws."""
+    by = defaultdict(list)
+    for t in trials:
+        by[(t["planner"], t["object"])].append(t["success"])
+    out: dict = defaultdict(dict)
+    for (planner, obj), v in by.items():
+        out[planner][obj] = float(np.mean(v))
+    return dict(out)
+
+
+def wilcoxon_tests(paired: dict[str, dict[str, float]]) -> list[dict]:
+    """One-sided Wilcoxon signed-rank tests "a better than b" on paired rates ``paired[planner][unit]``."""
+    tests = []
+    for a, b in permutations(sorted(paired), 2):
+        units = sorted(set(paired[a]) & set(paired[b]))
+        x = np.array([paired[a][u] for u in units])
+        y = np.array([paired[b][u] for u in units])
+        if len(units) < 2 or np.all(x == y):
+            p = 1.0
+        else:
+            p = float(wilcoxon(x, y, alternative="greater", zero_method="zsplit").pvalue)
+        tests.append({"a": a, "b": b, "hypothesis": f"{a} > {b}", "n": len(units), "p_value": p})
+    return tests
+
+
+def merge_results(path: Path, new_trials: list[dict], planner: str, kind: str) -> list[dict]:
+    """Trials of other planners already in ``path`` (same kind) plus the new ones of ``planner``."""
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old.get("kind") == kind:
+            return [t for t in old["trials"] if t["planner"] != planner] + new_trials
+    return new_trials
+
+
+def write_single(out: Path, trials: list[dict], meta: dict) -> dict:
+    summary = summarise_single(trials)
+    objects = per_object(trials)
+    tests = wilcoxon_tests(objects)
+    result = {"kind": "single", "meta": meta, "summary": summary, "per_object": objects, "wilcoxon": tests,
+              "timing": _timing(trials), "trials": trials}
+    (out / "results.json").write_text(json.dumps(result, indent=1))
+    _bar_chart(out / "per_object.png", objects, "Success per object (all angles and yaws)")
+    planners = sorted(summary)
+    angles = sorted({_angle_key(t["angle"]) for t in trials}, key=float, reverse=True)
+    lines = ["# Single-object grasping (the paper's Table I layout)", "",
+             f"Objects: {', '.join(sorted({t['object'] for t in trials}))}. Trials per planner: "
+             + ", ".join(f"{p} {sum(t['planner'] == p for t in trials)}" for p in planners), "",
+             "| success (%) | " + " | ".join(planners) + " | " + " | ".join(PAPER_SINGLE) + " |",
+             "|---" * (1 + len(planners) + len(PAPER_SINGLE)) + "|"]
+    for a in angles + ["mean"]:
+        row = [f"{100 * summary[p].get(a, float('nan')):.2f}" for p in planners]
+        paper = [f"{PAPER_SINGLE[k].get(int(a) if a != 'mean' else 'mean', float('nan')):.2f}" for k in PAPER_SINGLE]
+        lines.append(f"| {a + ' deg' if a != 'mean' else 'mean'} | " + " | ".join(row + paper) + " |")
+    lines += ["", "| median time (s) | " + " | ".join(planners) + " |", "|---" * (1 + len(planners)) + "|",
+              "| planning | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |",
+              "| trial (simulation) | " + " | ".join(f"{result['timing'][p]['trial_median_s']:.3f}" for p in planners) + " |",
+              "", "## Per object (%)", "", "| object | " + " | ".join(planners) + " |", "|---" * (1 + len(planners)) + "|"]
+    for obj in sorted({t["object"] for t in trials}):
+        lines.append(f"| {obj} | " + " | ".join(f"{100 * objects[p].get(obj, float('nan')):.0f}" for p in planners) + " |")
+    lines += _failure_lines(trials) + _wilcoxon_lines(tests, "objects")
+    lines += ["", "![per object](per_object.png)", ""] + [f"![{p.name}]({p.name})" for p in sorted(out.glob("view_*.png"))]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return result
+
+
+def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
+    n_objects = meta["n_objects"]
+    summary = summarise_clutter(trials, n_objects)
+    per_scene = {p: {str(i): v for i, v in enumerate(s["per_scene_clearance"])} for p, s in summary.items()}
+    tests = wilcoxon_tests(per_scene)
+    result = {"kind": "clutter", "meta": meta, "summary": summary, "wilcoxon": tests, "timing": _timing(trials),
+              "trials": trials}
+    (out / "results.json").write_text(json.dumps(result, indent=1))
+    _bar_chart(out / "per_scene.png", per_scene, "Clearance per scene")
+    planners = sorted(summary)
+    mode = meta["mode"]
+    lines = [f"# Clutter ({mode}: {meta['scenes']} scenes of {n_objects} objects)", ""]
+    if mode == "box":
+        lines += ["| | " + " | ".join(planners) + " | " + " | ".join(PAPER_CLUTTER) + " |",
+                  "|---" * (1 + len(planners) + len(PAPER_CLUTTER)) + "|",
+                  "| clearance (%) | " + " | ".join(f"{100 * summary[p]['clearance']:.2f}" for p in planners)
+                  + " | " + " | ".join(f"{v:.2f}" for v in PAPER_CLUTTER.values()) + " |"]
+    else:
+        col = 0 if mode == "packed" else 2
+        lines += ["| | " + " | ".join(planners) + " | " + " | ".join(f"{k} (GIGA paper)" for k in VGN_TABLE) + " |",
+                  "|---" * (1 + len(planners) + len(VGN_TABLE)) + "|",
+                  "| GSR (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners)
+                  + " | " + " | ".join(f"{v[col]:.1f}" for v in VGN_TABLE.values()) + " |",
+                  "| DR (%) | " + " | ".join(f"{100 * summary[p]['clearance']:.1f}" for p in planners)
+                  + " | " + " | ".join(f"{v[col + 1]:.1f}" for v in VGN_TABLE.values()) + " |"]
+    lines += ["", "| attempts | " + " | ".join(str(summary[p]["attempts"]) for p in planners) + " |",
+              "| grasp success rate (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |",
+              "| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
+    lines += _failure_lines(trials) + _wilcoxon_lines(tests, "scenes")
+    lines += ["", "![per scene](per_scene.png)", ""] + [f"![{p.name}]({p.name})" for p in sorted(out.glob("view_*.png"))]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return result
+
+
+def _timing(trials: list[dict]) -> dict:
+    out = {}
+    for p in sorted({t["planner"] for t in trials}):
+        mine = [t for t in trials if t["planner"] == p]
+        out[p] = {"planning_median_s": float(np.median([t["planning_time_s"] for t in mine])),
+                  "trial_median_s": float(np.median([t["trial_wall_s"] for t in mine]))}
+    return out
+
+
+def _failure_lines(trials: list[dict]) -> list[str]:
+    reasons = defaultdict(int)
+    for t in trials:
+        if not t["success"]:
+            reasons[(t["planner"], t["reason"])] += 1
+    lines = ["", "## Failures by cause", "", "| planner | cause | trials |", "|---|---|---|"]
+    return lines + [f"| {p} | {r} | {n} |" for (p, r), n in sorted(reasons.items())]
+
+
+def _wilcoxon_lines(tests: list[dict], unit: str) -> list[str]:
+    lines = ["", f"## One-sided Wilcoxon signed-rank tests (paired by {unit})", "", "| hypothesis | n | p |", "|---|---|---|"]
+    return lines + [f"| {t['hypothesis']} | {t['n']} | {t['p_value']:.4f} |" for t in tests]
+
+
+def _bar_chart(path: Path, rates: dict[str, dict[str, float]], title: str) -> None:
+    planners = sorted(rates)
+    units = sorted({u for r in rates.values() for u in r})
+    fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(units) * max(1, len(planners))), 4))
+    width = 0.8 / max(1, len(planners))
+    for k, p in enumerate(planners):
+        ax.bar(np.arange(len(units)) + k * width, [100 * rates[p].get(u, 0) for u in units], width, label=p)
+    ax.set_xticks(np.arange(len(units)) + width * (len(planners) - 1) / 2, units, rotation=60, ha="right")
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def draw_view(path: Path, frame, grasp, title: str) -> None:
+    """The frame's depth with the grasp's fingers (red) and approach (white) drawn on it."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    depth = np.where(frame.depth > 0, frame.depth, np.nan)
+    ax.imshow(depth, cmap="viridis")
+    if grasp is not None:
+        pose = np.array(grasp["matrix"]) if isinstance(grasp, dict) else grasp.pose
+        to_cam = invert(frame.camera_pose)
+        w = hand.MAX_OPENING / 2
+        tcp = np.array([[0, -w, 0], [0, w, 0], [0, -w, -hand.FINGER_LENGTH], [0, w, -hand.FINGER_LENGTH],
+                        [0, 0, 0], [0, 0, -0.08]])
+        cam = transform_points(to_cam @ pose, tcp)
+        uv = cam[:, :2] / cam[:, 2:3] * np.diag(frame.K)[:2] + frame.K[:2, 2]
+        ax.plot(uv[[2, 0, 1, 3], 0], uv[[2, 0, 1, 3], 1], "r-", lw=2)
+        ax.plot(uv[[4, 5], 0], uv[[4, 5], 1], "w-", lw=1.5)
+    ax.set_title(title, fontsize=9)
+    ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

@@ -1,0 +1,1 @@
+"""Grasps: the grasp type, analytic grasp quality and (later) the grasp network."""
