@@ -62,18 +62,19 @@ def cmd_bench(args) -> int:
         raise ValueError(f"object spec {args.objects!r} has no usable object")
     kind = args.protocol
     all_trials: list[dict] = []
-    views_left = {"n": args.views}
+    drawn: set[tuple[str, str]] = set()
 
     def on_view(trial, frame, grasp):
-        if views_left["n"] > 0 and (trial.attempt <= 0):
-            views_left["n"] -= 1
+        """Draw the first view of each object (single) or each scene (clutter), up to --views per planner."""
+        key = (trial.planner, trial.object if kind == "single" else str(trial.scene))
+        if key not in drawn and sum(p == trial.planner for p, _ in drawn) < args.views:
+            drawn.add(key)
             name = f"view_{trial.planner}_{trial.object}_{int(trial.angle)}_{int(trial.orientation)}_s{trial.scene}.png"
             report.draw_view(out / name, frame, grasp, f"{trial.planner} {trial.object} {trial.angle:g} deg yaw "
                              f"{trial.orientation:g}: {'success' if trial.success else trial.reason}")
 
     for name in args.planner.split(","):
         planner = make_planner(name, objects, args.seed)
-        views_left["n"] = args.views
         if kind == "single":
             trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view)
         else:
@@ -88,6 +89,13 @@ def cmd_bench(args) -> int:
         result = report.write_clutter(out, all_trials, meta)
     print(json.dumps(result["summary"], indent=1))
     print(f"wrote {out}/results.json, report.md and PNGs")
+    return 0
+
+
+def cmd_speed(args) -> int:
+    from scenegrasp.bench.speed import run_speed
+
+    print(json.dumps(run_speed(args.objects, args.repeats), indent=1))
     return 0
 
 
@@ -123,6 +131,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="folder for results.json, report.md and PNGs")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("speed", help="print the world's speed figures: ms per frame, grasps/s, s per trial")
+    p.add_argument("--objects", default="dev", help="object SPEC")
+    p.add_argument("--repeats", type=int, default=20)
+    p.set_defaults(func=cmd_speed)
 
     for name, text in NOT_BUILT.items():
         p = sub.add_parser(name, help=f"(not built yet) {text}")

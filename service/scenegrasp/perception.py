@@ -12,7 +12,7 @@ from scenegrasp.geometry import transform_points
 from scenegrasp.sim.camera import backproject
 
 WORKSPACE_HALF = 0.25  # m, square around the world origin kept for planning
-TABLE_MARGIN = 0.006  # m, points lower than this above the table are table
+TABLE_MARGIN = 0.010  # m, points lower than this above the table are table (3 sigma of the Kinect at 1.2 m)
 MAX_HEIGHT = 0.40  # m
 CLUSTER_EPS, CLUSTER_MIN_POINTS = 0.012, 30
 

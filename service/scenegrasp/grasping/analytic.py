@@ -6,7 +6,9 @@
 - Collision: the open hand (palm, fingers at full stroke, wrist) swept back along the approach
   by the pre-grasp stand-off, against every object mesh (python-fcl BVH) and the table plane.
 - Contacts: the jaws close; each finger pad casts a 3x3 grid of rays along the closing axis
-  (open3d ray casting) and stops at its first hit.
+  (open3d ray casting) and stops at its first hit; the contact is the centre (and mean normal)
+  of the patch of rays that stop within 1 mm of that first touch, so a flat pad on a flat face
+  touches at the middle of the overlap, not at an arbitrary corner.
 - Quality: probability of force closure (both contact normals within the friction cone of the
   line joining the contacts, half-angle arctan mu) over Monte-Carlo perturbations of the grasp
   pose relative to the object (sigma 5 mm and 3 deg, covering gripper and object pose error)
@@ -32,6 +34,7 @@ SIGMA_T, SIGMA_R = 0.005, np.deg2rad(3.0)  # grasp pose perturbation (m, rad)
 FRICTION_MEAN, FRICTION_SIGMA = 0.5, 0.1
 DEPTHS = (-0.007, 0.0, 0.015)  # m, TCP moved this far past the contact midpoint along the approach (negative: shallower, still on the pad)
 PAD_GRID = 3
+PATCH_DEPTH = 0.001  # m, rays stopping this close to the first touch share the contact patch
 
 
 @dataclass
@@ -150,10 +153,14 @@ def close_jaws(scene: SceneGeometry, poses: np.ndarray) -> tuple[np.ndarray, np.
         direction = np.broadcast_to(-side * poses[:, None, :3, 1], origins.shape)
         t, hit, nrm = scene.cast(origins.reshape(-1, 3), np.ascontiguousarray(direction).reshape(-1, 3))
         t = np.where(t <= hand.MAX_OPENING, t, np.inf).reshape(g, -1)
-        first = np.argmin(t, axis=1)
-        ok &= np.isfinite(t[np.arange(g), first])
-        points[:, k] = hit.reshape(g, -1, 3)[np.arange(g), first]
-        normals[:, k] = nrm.reshape(g, -1, 3)[np.arange(g), first]
+        first = t.min(axis=1)
+        ok &= np.isfinite(first)
+        # the contact patch: every ray that stops within PATCH_DEPTH of the first touch
+        patch = (t <= first[:, None] + PATCH_DEPTH) & np.isfinite(t)
+        weight = patch / np.maximum(patch.sum(axis=1, keepdims=True), 1)
+        points[:, k] = np.einsum("gp,gpi->gi", weight, hit.reshape(g, -1, 3))
+        mean_normal = np.einsum("gp,gpi->gi", weight, nrm.reshape(g, -1, 3))
+        normals[:, k] = mean_normal / np.maximum(np.linalg.norm(mean_normal, axis=1, keepdims=True), 1e-9)
     return points, normals, ok
 
 

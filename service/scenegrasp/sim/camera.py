@@ -82,7 +82,9 @@ class DepthRenderer:
         # MuJoCo's intrinsics are lengths on a sensor of sensorsize; use 1 length unit per pixel.
         model.cam_resolution[c] = (intr.width, intr.height)
         model.cam_sensorsize[c] = (intr.width, intr.height)
-        model.cam_intrinsic[c] = (intr.fx, intr.fy, intr.cx - intr.width / 2, intr.cy - intr.height / 2)
+        # its principal offset counts from the image centre with the opposite sign of OpenCV's (measured:
+        # tests/test_frame.py checks rendered points against the true mesh for off-centre intrinsics)
+        model.cam_intrinsic[c] = (intr.fx, intr.fy, intr.width / 2 - intr.cx, intr.height / 2 - intr.cy)
         mujoco.mj_camlight(model, self.world.data)
 
     def render(self, pose: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:

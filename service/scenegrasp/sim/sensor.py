@@ -9,9 +9,9 @@ noise the networks are trained with. Its numbers:
 - quantisation: the Kinect measures disparity in 1/8 px steps with a 7.5 cm baseline and a
   580 px focal length, so depth comes in steps of z^2 / (8 * 580 * 0.075) m (Khoshelham and
   Elberink 2012: about 2.9 mm at 1 m), and readings end at the 0.8-4 m range;
-- missing pixels: the IR projector sits 7.5 cm beside the camera, so a band on the far side of
-  every depth discontinuity is in its shadow (dropped where the depth jumps by more than 2 cm
-  within 3 px), surfaces seen at grazing angles beyond 78 deg return nothing, and 0.5 % of the
+- missing pixels: the IR projector sits 7.5 cm to the camera's left, so a band right of every
+  near edge is in its shadow (dropped where the depth is more than 2 cm behind a pixel up to
+  3 px to its left), surfaces seen at grazing angles beyond 78 deg return nothing, and 0.5 % of the
   remaining pixels drop out at random.
 
 ``paper_noise``: the paper's noise for simulated views, y' = alpha * y + eps with

@@ -1,0 +1,42 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from scenegrasp.cli import main
+from scenegrasp.frame import Frame
+
+
+def test_unbuilt_commands_say_so_and_fail(capsys):
+    assert main(["serve"]) != 0
+    assert "not built yet" in capsys.readouterr().err
+
+
+def test_scene_command_writes_a_frame(tmp_path):
+    out = tmp_path / "frame.npz"
+    assert main(["scene", "--objects", "ycb:061_foam_brick", "--angle", "30", "--orientation", "72", "--out", str(out)]) == 0
+    frame = Frame.load(out)
+    assert frame.depth.shape == (480, 640) and (frame.segmask == 1).sum() > 100
+    assert frame.gt["object_names"].tolist() == ["061_foam_brick"]
+
+
+def test_bad_spec_is_a_clear_error(tmp_path, capsys):
+    assert main(["bench", "single", "--planner", "oracle", "--objects", "nope", "--out", str(tmp_path)]) == 2
+    assert "unknown object spec" in capsys.readouterr().err
+    assert main(["bench", "single", "--planner", "magic", "--objects", "ycb:013_apple", "--out", str(tmp_path)]) == 2
+
+
+def test_bench_single_writes_results_report_and_pngs(tmp_path):
+    cmd = [sys.executable, "-m", "scenegrasp.cli", "bench", "single", "--planner", "oracle,naive", "--objects",
+           "ycb:061_foam_brick", "--angles", "45,90", "--orientations", "2", "--out", str(tmp_path)]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    result = json.loads((tmp_path / "results.json").read_text())
+    assert len(result["trials"]) == 2 * 3
+    assert set(result["summary"]) == {"oracle", "naive"}
+    assert set(result["summary"]["oracle"]) == {"45", "90", "mean"}
+    assert all(0 <= v <= 1 for v in result["summary"]["naive"].values())
+    assert {t["hypothesis"] for t in result["wilcoxon"]} == {"naive > oracle", "oracle > naive"}
+    assert (tmp_path / "report.md").read_text().count("|") > 20
+    assert (tmp_path / "per_object.png").stat().st_size > 1000 and list(tmp_path.glob("view_*.png"))
+    assert np.isfinite(result["timing"]["oracle"]["planning_median_s"])

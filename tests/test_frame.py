@@ -1,0 +1,59 @@
+import numpy as np
+import pytest
+
+from scenegrasp.frame import Frame
+from scenegrasp.geometry import transform_points
+from scenegrasp.objects import load_ycb
+from scenegrasp.perception import object_points, segment
+from scenegrasp.sim.camera import KINECT, DepthRenderer, Intrinsics, backproject, real_camera_pose
+from scenegrasp.sim.scenes import capture, single_object_scene
+
+
+@pytest.fixture(scope="module")
+def apple_world():
+    return single_object_scene(load_ycb("013_apple"), 0)
+
+
+def test_frame_round_trips(tmp_path, apple_world, rng):
+    with DepthRenderer(apple_world) as renderer:
+        frame = capture(apple_world, renderer, real_camera_pose(45), KINECT, rng)
+    frame.save(tmp_path / "f.npz")
+    back = Frame.load(tmp_path / "f.npz")
+    assert np.array_equal(back.depth, frame.depth) and back.depth.dtype == np.float32
+    assert np.allclose(back.K, frame.K) and np.allclose(back.camera_pose, frame.camera_pose)
+    assert np.array_equal(back.segmask, frame.segmask)
+    assert list(back.gt["object_names"]) == ["013_apple"]
+    assert np.allclose(back.gt["object_poses"][0], apple_world.object_pose(0))
+
+
+@pytest.mark.parametrize("intr", [KINECT, Intrinsics(400.0, 380.0, 150.0, 130.0, 320, 240)])
+def test_rendered_points_land_on_the_true_object(apple_world, intr):
+    """Any intrinsics, off-centre principal points included: back-projected object pixels lie on the mesh."""
+    with DepthRenderer(apple_world) as renderer:
+        pose = real_camera_pose(30)
+        depth, mask = renderer.render(pose, intr)
+    pts = transform_points(pose, backproject(depth, intr)[mask == 1].astype(float))
+    mesh = load_ycb("013_apple").mesh.copy()
+    mesh.apply_transform(apple_world.object_pose(0))
+    distance = np.abs(mesh.nearest.signed_distance(pts[:: max(1, len(pts) // 300)]))
+    assert len(pts) > 100 and np.median(distance) < 0.002
+
+
+def test_invalid_frames_are_named():
+    good = dict(depth=np.ones((4, 4), np.float32), K=KINECT.K, camera_pose=np.eye(4))
+    Frame(**good).validate()
+    with pytest.raises(ValueError, match="camera_pose"):
+        Frame(**{**good, "camera_pose": np.diag([2.0, 1, 1, 1])}).validate()
+    with pytest.raises(ValueError, match="depth"):
+        Frame(**{**good, "depth": np.ones((4, 4))}).validate()
+
+
+def test_table_is_removed_from_object_points(apple_world, rng):
+    with DepthRenderer(apple_world) as renderer:
+        frame = capture(apple_world, renderer, real_camera_pose(45), KINECT, rng)
+    pts, _ = object_points(frame)
+    regions = segment(pts)
+    apple = pts[regions[0]]
+    assert len(apple) > 200 and apple[:, 2].min() > 0.009
+    assert np.all(np.linalg.norm(apple[:, :2] - apple_world.object_pose(0)[:2, 3], axis=1) < 0.05)
+    assert sum(map(len, regions[1:])) < 0.05 * len(apple)  # hardly any table left over

@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from scenegrasp import objects
+
+
+def test_dev_specs_name_the_papers_sets():
+    assert len(objects.object_names("dev")) == 13
+    assert objects.object_names("dev-clutter") == objects.DEV_CLUTTER
+    assert objects.object_names("ycb:013_apple, 025_mug") == ["013_apple", "025_mug"]
+
+
+def test_unknown_specs_are_rejected_by_name():
+    with pytest.raises(ValueError, match="unknown object spec"):
+        objects.object_names("nonsense")
+    with pytest.raises(ValueError, match="unknown YCB object"):
+        objects.load_ycb("999_not_an_object")
+
+
+def test_ycb_object_is_metric_with_mass_and_convex_pieces():
+    mug = objects.load_ycb("025_mug")
+    assert 0.05 < mug.mesh.extents.max() < 0.2  # metres
+    assert mug.mass == pytest.approx(0.118)
+    assert len(mug.pieces) > 1  # a decomposition, not one hull: the mug is concave
+    hull_volume = mug.mesh.convex_hull.volume
+    pieces_volume = sum(objects.trimesh.convex.convex_hull(p).volume for p in mug.pieces)
+    assert pieces_volume < 0.8 * hull_volume  # the inside of the mug is not solid
+
+
+def test_train_and_val_are_disjoint_and_fixed():
+    train, val = objects.train_val_split(objects.train_pool())
+    assert not set(train) & set(val)
+    assert len(val) == pytest.approx(0.1 * (len(train) + len(val)), abs=1)
+    assert (train, val) == objects.train_val_split(objects.train_pool())
+    assert not any(n.startswith("0") for n in train + val)  # no YCB object in train
+
+
+def test_random_urdf_with_nan_vertices_is_dropped_and_others_fit_the_gripper():
+    assert objects.load_random_urdf(168, np.random.default_rng(0)) is None
+    fits = [objects.load_by_name(f"random_{i:03d}").fits_gripper for i in range(20)]
+    assert np.mean(fits) > 0.6
+
+
+def test_primitives_are_deterministic_and_household_sized():
+    a, b = objects.make_primitive(7), objects.make_primitive(7)
+    assert np.allclose(a.mesh.vertices, b.mesh.vertices)
+    for i in range(10):
+        ext = objects.make_primitive(i).mesh.extents
+        assert 0.015 < ext.max() < 0.3

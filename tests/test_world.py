@@ -1,0 +1,63 @@
+import numpy as np
+
+from scenegrasp.geometry import make_pose
+from scenegrasp.objects import load_ycb
+from scenegrasp.sim.scenes import clutter_scene, single_object_scene
+from scenegrasp.sim.trial import run_trial
+from scenegrasp.sim.world import World
+
+
+def test_objects_settle_and_stay_on_the_table(box):
+    world = single_object_scene(load_ycb("004_sugar_box"), 72)
+    pose = world.object_pose(0)
+    assert world.object_speed() < 0.01
+    world.step(1.0)
+    later = world.object_pose(0)
+    assert np.linalg.norm(later[:3, 3] - pose[:3, 3]) < 0.003  # resting, not sliding or sinking
+    lowest = (load_ycb("004_sugar_box").mesh.vertices @ later[:3, :3].T + later[:3, 3])[:, 2].min()
+    assert -0.003 < lowest < 0.003  # on the table top z = 0
+    yaw = np.degrees(np.arctan2(later[1, 0], later[0, 0]))
+    assert abs(yaw - 72) < 3
+
+
+def test_known_good_grasp_lifts_a_box(box):
+    world = single_object_scene(box, 0)
+    centre = world.object_pose(0)[:3, 3]
+    rot = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # down, closing along world x
+    result = run_trial(world, make_pose(rot, centre + [0, 0, 0.01]), rotate=True)
+    assert result.success, result.reason
+    assert world.object_pose(0)[2, 3] > 0.2  # in the hand at the start position
+
+
+def test_grasp_in_collision_fails(box):
+    world = single_object_scene(box, 0)
+    centre = world.object_pose(0)[:3, 3]
+    from_below = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # approach upward through the table
+    result = run_trial(world, make_pose(from_below, centre))
+    assert not result.success and result.reason == "collision at pre-grasp"
+
+
+def test_grasp_beside_the_object_closes_on_nothing(box):
+    world = single_object_scene(box, 0)
+    rot = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    result = run_trial(world, make_pose(rot, world.object_pose(0)[:3, 3] + [0.0, 0.12, 0.0]))
+    assert not result.success and "nothing" in result.reason
+
+
+def test_trials_are_deterministic(box):
+    finals = []
+    for _ in range(2):
+        world = single_object_scene(box, 0)
+        rot = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+        run_trial(world, make_pose(rot, world.object_pose(0)[:3, 3] + [0.01, 0.0, 0.0]))
+        finals.append(world.object_pose(0))
+    assert np.array_equal(finals[0], finals[1])
+
+
+def test_clutter_scene_spreads_objects_inside_the_workspace(box):
+    objs = [load_ycb(n) for n in ("013_apple", "061_foam_brick", "040_large_marker")]
+    world = clutter_scene(objs, seed=3, mode="box")
+    xy = np.array([world.object_pose(i)[:2, 3] for i in range(3)])
+    assert np.all(np.abs(xy) < 0.2)
+    assert world.object_speed() < 0.05
+    assert World.build(objs).model.nbody >= 3 + 1
