@@ -69,7 +69,8 @@ def cmd_bench(args) -> int:
         key = (trial.planner, trial.object if kind == "single" else str(trial.scene))
         if key not in drawn and sum(p == trial.planner for p, _ in drawn) < args.views:
             drawn.add(key)
-            name = f"view_{trial.planner}_{trial.object}_{int(trial.angle)}_{int(trial.orientation)}_s{trial.scene}.png"
+            name = (f"view_{trial.planner}_{trial.object}_{int(trial.angle)}_{int(trial.orientation)}.png" if kind == "single"
+                    else f"view_{trial.planner}_scene{trial.scene}.png")
             report.draw_view(out / name, frame, grasp, f"{trial.planner} {trial.object} {trial.angle:g} deg yaw "
                              f"{trial.orientation:g}: {'success' if trial.success else trial.reason}")
 

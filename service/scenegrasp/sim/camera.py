@@ -2,9 +2,11 @@
 
 Rendering uses MuJoCo's own renderer (headless: MUJOCO_GL=egl, or osmesa) through the world's
 one "virtual" camera, re-posed and re-focused per frame, so any pose and any pinhole intrinsics
-work. Measured on this machine's two CPU cores (``scenegrasp bench render``): MuJoCo EGL about
-8 ms per 640x480 depth frame of a YCB object, open3d ray casting about 9 ms plus the mask pass;
-MuJoCo also gives per-geom segmentation in the same pass, so it is the renderer used.
+work. Measured by ``scenegrasp speed`` on this machine's two CPU cores (median over the 13 dev
+objects, 640x480, camera at 45 deg): MuJoCo 19.9 ms for depth plus the mask (two render passes),
+open3d ray casting 7.3 ms for depth plus geometry ids in one pass. open3d is the faster; moving
+the renderer to it (rebuilding its scene from the world's poses each frame) is open work, and
+until then MuJoCo renders.
 """
 
 from __future__ import annotations
