@@ -57,3 +57,17 @@ def test_table_is_removed_from_object_points(apple_world, rng):
     assert len(apple) > 200 and apple[:, 2].min() > 0.009
     assert np.all(np.linalg.norm(apple[:, :2] - apple_world.object_pose(0)[:2, 3], axis=1) < 0.05)
     assert sum(map(len, regions[1:])) < 0.05 * len(apple)  # hardly any table left over
+
+
+def test_sag_views_are_the_upper_dodecahedron_faces():
+    from scenegrasp.geometry import dodecahedron_upper_half
+
+    target = np.array([0.0, 0.0, 0.05])
+    views = dodecahedron_upper_half(target, 0.6)
+    axes = np.array([v[:3, 2] for v in views])  # optical axes
+    tilt = np.degrees(np.arccos(-axes[:, 2]))
+    assert len(views) == 6 and tilt[0] < 1e-6
+    assert np.allclose(tilt[1:], np.degrees(np.arctan(2.0)), atol=1e-6)  # 63.43 deg from vertical
+    azimuths = np.sort(np.degrees(np.arctan2(axes[1:, 1], axes[1:, 0])) % 360)
+    assert np.allclose(np.diff(azimuths), 72.0, atol=1e-6)
+    assert all(np.allclose(np.linalg.norm(v[:3, 3] - target), 0.6) for v in views)

@@ -61,7 +61,7 @@ def cmd_bench(args) -> int:
     if not objects:
         raise ValueError(f"object spec {args.objects!r} has no usable object")
     kind = args.protocol
-    all_trials: list[dict] = []
+    all_trials = report.previous_trials(out / "results.json", kind)  # other planners' trials stay beside the new ones
     drawn: set[tuple[str, str]] = set()
 
     def on_view(trial, frame, grasp):
@@ -80,8 +80,7 @@ def cmd_bench(args) -> int:
             trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view)
         else:
             trials = harness.run_clutter(planner, objects, args.scenes, args.seed, args.mode, args.angles[0], on_view)
-        all_trials = report.merge_results(out / "results.json", harness.trials_to_dicts(trials), name, kind) \
-            if not all_trials else [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
+        all_trials = [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
     meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations}
     if kind == "single":
         result = report.write_single(out, all_trials, meta)

@@ -82,13 +82,13 @@ def wilcoxon_tests(paired: dict[str, dict[str, float]]) -> list[dict]:
     return tests
 
 
-def merge_results(path: Path, new_trials: list[dict], planner: str, kind: str) -> list[dict]:
-    """Trials of other planners already in ``path`` (same kind) plus the new ones of ``planner``."""
+def previous_trials(path: Path, kind: str) -> list[dict]:
+    """Trials already in the results file ``path`` if it holds the same kind of benchmark, else none."""
     if path.exists():
         old = json.loads(path.read_text())
         if old.get("kind") == kind:
-            return [t for t in old["trials"] if t["planner"] != planner] + new_trials
-    return new_trials
+            return old["trials"]
+    return []
 
 
 def write_single(out: Path, trials: list[dict], meta: dict) -> dict:

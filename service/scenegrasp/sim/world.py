@@ -61,7 +61,7 @@ def _hand_xml() -> str:
     palm_c, palm_h = hand.palm_box()
     fl_c, fl_r, fl_h = hand.flange_cylinder()
     f_c, f_h = hand.finger_box(+1, 0.0)
-    pad = f'friction="0.7 0.005 0.0001" condim="4" solref="0.004 1" rgba="0.3 0.3 0.3 1"'
+    pad = 'friction="0.7 0.005 0.0001" condim="4" solref="0.004 1" rgba="0.3 0.3 0.3 1"'
     fingers = ""
     for side, name in ((+1, "left"), (-1, "right")):
         fingers += (f'<body name="finger_{name}" pos="0 {side * f_c[1]:.6g} {f_c[2]:.6g}" gravcomp="1">'
@@ -221,13 +221,6 @@ class World:
         self.data.ctrl[:] = 0.0
         self.data.actuator("gripper").ctrl = opening / 2
         mujoco.mj_forward(self.model, self.data)
-
-    def hand_base(self) -> np.ndarray:
-        hb = self.model.body("hand_base").id
-        q = self.model.body_quat[hb]
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, q)
-        return make_pose(rot.reshape(3, 3), self.model.body_pos[hb].copy())
 
     def tcp_pose(self) -> np.ndarray:
         site = self.data.site("tcp")
