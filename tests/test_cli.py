@@ -9,8 +9,24 @@ from scenegrasp.frame import Frame
 
 
 def test_unbuilt_commands_say_so_and_fail(capsys):
-    assert main(["serve"]) != 0
+    assert main(["demo"]) != 0
     assert "not built yet" in capsys.readouterr().err
+
+
+def test_eval_gqcnn_writes_metrics(tmp_path):
+    import json
+
+    from scenegrasp.grasping.fcgqcnn import WEIGHTS_DIR
+
+    if not (WEIGHTS_DIR / "gqcnn_top.pt").exists():
+        import pytest
+
+        pytest.skip("model 'top' not shipped")
+    assert main(["eval", "gqcnn", "--model", "top", "--objects", "ycb:005_tomato_soup_can", "--views-per-object", "1",
+                 "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert 0 <= metrics["balanced_accuracy"] <= 1 and 0 <= metrics["ap"] <= 1 and metrics["n"] > 0
+    assert "005_tomato_soup_can" in metrics["per_object"] and (tmp_path / "per_object.png").exists()
 
 
 def test_scene_command_writes_a_frame(tmp_path):

@@ -11,11 +11,6 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 NOT_BUILT = {
-    "serve": "the service (issue: the scene-completion grasp planner, as a service)",
-    "plan": "the pipeline (issue: the scene-completion grasp planner, as a service)",
-    "datagen": "data synthesis (issues: the grasp-quality network; the shape-completion network)",
-    "train": "training (issues: the grasp-quality network; the shape-completion network)",
-    "eval": "evaluation (issues: the grasp-quality network; the shape-completion network)",
     "demo": "the demo (issue: the scene-completion grasp planner, as a service)",
 }
 
@@ -51,6 +46,17 @@ def cmd_scene(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.protocol == "latency":
+        from scenegrasp.bench.latency import run_latency
+
+        result = run_latency(args.url, args.repeats)
+        print(json.dumps(result, indent=1))
+        if args.out:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            (Path(args.out) / "latency.json").write_text(json.dumps(result, indent=1))
+        return 0
+    if not args.planner or not args.objects or not args.out:
+        raise ValueError(f"bench {args.protocol} needs --planner, --objects and --out")
     from scenegrasp.bench import harness, report
     from scenegrasp.bench.planners import make_planner
     from scenegrasp.objects import load_objects
@@ -93,9 +99,102 @@ def cmd_bench(args) -> int:
 
 
 def cmd_speed(args) -> int:
-    from scenegrasp.bench.speed import run_speed
+    from scenegrasp.bench.speed import run_completion_speed, run_policy_speed, run_speed
 
-    print(json.dumps(run_speed(args.objects, args.repeats), indent=1))
+    if args.completion:
+        print(json.dumps(run_completion_speed(args.completion, args.objects, args.repeats), indent=1))
+    elif args.policy:
+        print(json.dumps(run_policy_speed(args.policy, args.objects, args.scenes, args.repeats), indent=1))
+    else:
+        print(json.dumps(run_speed(args.objects, args.repeats), indent=1))
+    return 0
+
+
+def cmd_datagen(args) -> int:
+    from scenegrasp.objects import object_names
+
+    names = object_names(args.objects)
+    if args.limit:
+        names = names[:args.limit]
+    if args.network == "completion":
+        from scenegrasp.training.completion_data import CompletionDataConfig
+        from scenegrasp.training.completion_data import generate as generate_pairs
+
+        config = CompletionDataConfig(objects=names, views_per_object=args.views_per_object or 30, seed=args.seed)
+        print(json.dumps(generate_pairs(config, Path(args.out), args.workers, args.ray), indent=1))
+        return 0
+    from scenegrasp.training.gqcnn_data import DatagenConfig, generate
+
+    config = DatagenConfig(objects=names, views=args.views, views_per_object=args.views_per_object or 6, seed=args.seed)
+    print(json.dumps(generate(config, Path(args.out), args.workers, args.ray), indent=1))
+    return 0
+
+
+def cmd_train(args) -> int:
+    if args.network == "completion":
+        from scenegrasp.training.completion_train import CompletionTrainConfig
+        from scenegrasp.training.completion_train import train as train_completion
+
+        if not args.val_data:
+            raise ValueError("train completion needs --val-data (a dataset of val objects)")
+        config = CompletionTrainConfig(data=args.data, val_data=args.val_data, epochs=args.epochs or 20, width=args.width,
+                                       batch=args.batch or 32, lr=args.lr or 1e-3, seed=args.seed,
+                                       max_minutes=args.max_minutes, threads=args.threads)
+        print(json.dumps(train_completion(config, Path(args.out), args.name, report=Path(args.report or "docs/completion")), indent=1))
+        return 0
+    from scenegrasp.training.gqcnn_train import TrainConfig, train
+
+    config = TrainConfig(data=args.data, val_data=args.val_data, epochs=args.epochs or 8, width=args.width,
+                         batch=args.batch or 256, lr=args.lr or 2e-3,
+                         seed=args.seed, max_minutes=args.max_minutes, threads=args.threads)
+    print(json.dumps(train(config, Path(args.out), args.name, report=Path(args.report or "docs/gqcnn")), indent=1))
+    return 0
+
+
+def cmd_eval(args) -> int:
+    if args.network == "completion":
+        from scenegrasp.training.completion_train import evaluate_objects as evaluate_completion
+
+        model = args.model if args.model != "top" else "completion"
+        print(json.dumps(evaluate_completion(model, args.objects, Path(args.out), args.seed, args.views_per_object or 10,
+                                             args.samples, record=args.record), indent=1))
+        return 0
+    from scenegrasp.training.gqcnn_train import evaluate_objects
+
+    metrics = evaluate_objects(args.model, args.objects, args.views, Path(args.out), args.seed, args.views_per_object or 6,
+                               record=args.record)
+    print(json.dumps(metrics, indent=1))
+    return 0
+
+
+def cmd_serve(args) -> int:
+    from scenegrasp.api.server import serve
+
+    serve(args.http_port, args.grpc_port, args.device, args.host)
+    return 0
+
+
+def cmd_plan(args) -> int:
+    import torch
+
+    from scenegrasp.api.service import resolve_device
+    from scenegrasp.frame import Frame
+    from scenegrasp.pipeline import GraspPipeline
+
+    frame = Frame.load(args.frame)
+    pipeline = GraspPipeline(resolve_device(args.device), check_reach=not args.no_reach)
+    torch.manual_seed(args.seed)
+    result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_model)
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=1))
+    else:
+        print(f"{len(result.objects)} object(s), {len(result.grasps)} grasp(s) by {args.method}; "
+              f"timings (ms): {', '.join(f'{k} {v:.0f}' for k, v in result.timings_ms.items())}")
+        for g in result.grasps:
+            x, y, z = g.pose[:3, 3]
+            ax, ay, az = g.pose[:3, 2]
+            print(f"  q={g.quality:.3f} object {g.object_id} view {g.view}: at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m, "
+                  f"approach ({ax:+.2f}, {ay:+.2f}, {az:+.2f}), width {g.width * 1000:.0f} mm")
     return 0
 
 
@@ -120,22 +219,88 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scene)
 
     p = sub.add_parser("bench", help="measure planners in the simulated experiment")
-    p.add_argument("protocol", choices=["single", "clutter"])
-    p.add_argument("--planner", required=True, help="planner name, or several separated by commas")
-    p.add_argument("--objects", required=True, help="object SPEC")
+    p.add_argument("protocol", choices=["single", "clutter", "latency"],
+                   help="single / clutter: the paper's experiments; latency: the service's request latency over HTTP")
+    p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top")
+    p.add_argument("--objects", help="object SPEC")
     p.add_argument("--angles", type=_floats, default=[30.0, 45.0, 90.0], help="camera angles, deg (clutter: the first)")
     p.add_argument("--orientations", type=int, default=5, help="paper yaws per object at angles below 90 deg")
     p.add_argument("--scenes", type=int, default=10, help="clutter scenes")
     p.add_argument("--mode", default="box", choices=["box", "pile", "packed"], help="clutter protocol")
     p.add_argument("--views", type=int, default=4, help="example views to draw per planner")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="folder for results.json, report.md and PNGs")
+    p.add_argument("--out", help="folder for results.json, report.md and PNGs (latency: latency.json)")
+    p.add_argument("--url", default=None, help="latency: a running service (default: start one on loopback)")
+    p.add_argument("--repeats", type=int, default=10, help="latency: requests per scene and method")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("speed", help="print the world's speed figures: ms per frame, grasps/s, s per trial")
     p.add_argument("--objects", default="dev", help="object SPEC")
     p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--policy", default=None, metavar="MODEL",
+                   help="time the grasp policy with this model instead, on clutter scenes of --objects")
+    p.add_argument("--scenes", type=int, default=5, help="clutter scenes for --policy")
+    p.add_argument("--completion", default=None, metavar="MODEL",
+                   help="time shape completion and meshing (T = 10) with this model instead, on --objects")
     p.set_defaults(func=cmd_speed)
+
+    p = sub.add_parser("serve", help="serve the planner over HTTP and gRPC")
+    p.add_argument("--http-port", type=int, default=8000)
+    p.add_argument("--grpc-port", type=int, default=50051)
+    p.add_argument("--host", default="0.0.0.0")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.set_defaults(func=cmd_serve)
+
+    p = sub.add_parser("plan", help="plan grasps for one frame file")
+    p.add_argument("frame", help="frame .npz (DESIGN frame format)")
+    p.add_argument("--method", default="stg", choices=["baseline", "stg", "sag"])
+    p.add_argument("--sag-model", default="all", choices=["all", "top"], help="grasp network for SAG views")
+    p.add_argument("--max-grasps", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--no-reach", action="store_true", help="skip the Panda reachability check")
+    p.add_argument("--json", action="store_true", help="print the wire contract's JSON answer")
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("datagen", help="synthesize training data for a network")
+    p.add_argument("network", choices=["gqcnn", "completion"])
+    p.add_argument("--objects", default="train", help="object SPEC (train objects only: OBJECTS.md)")
+    p.add_argument("--views", default="top", choices=["top", "all"], help="near-top views or the whole upper hemisphere")
+    p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 30)")
+    p.add_argument("--limit", type=int, default=0, help="use only the first N objects (0: all)")
+    p.add_argument("--workers", type=int, default=2, help="local processes")
+    p.add_argument("--ray", default=None, metavar="ADDRESS", help="run the shards on this Ray cluster ('local': a local instance)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="dataset folder (resumable: existing shards are kept)")
+    p.set_defaults(func=cmd_datagen)
+
+    p = sub.add_parser("train", help="train a network on a synthesized dataset")
+    p.add_argument("network", choices=["gqcnn", "completion"])
+    p.add_argument("--data", required=True, help="dataset folder(s) of train objects, comma-separated")
+    p.add_argument("--val-data", default="", help="dataset folder(s) of validation objects (default: the last 10 %% of --data's objects)")
+    p.add_argument("--name", default="top", help="model name: gqcnn writes OUT/gqcnn_NAME.pt, completion OUT/NAME.pt, with cards")
+    p.add_argument("--epochs", type=int, default=None, help="epochs (default: gqcnn 8, completion 20)")
+    p.add_argument("--width", type=float, default=1.0, help="channel multiplier of the network")
+    p.add_argument("--batch", type=int, default=None, help="batch size (default: gqcnn 256, completion 32)")
+    p.add_argument("--lr", type=float, default=None, help="learning rate (default: gqcnn 2e-3, completion 1e-3)")
+    p.add_argument("--max-minutes", type=float, default=60.0, help="stop after this much training time")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="service/scenegrasp/weights", help="folder for the weights and model card")
+    p.add_argument("--report", default=None, help="folder for the loss curve and example PNGs (default: docs/gqcnn or docs/completion)")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("eval", help="evaluate a network on objects labelled the same way as its training data")
+    p.add_argument("network", choices=["gqcnn", "completion"])
+    p.add_argument("--objects", required=True, help="object SPEC")
+    p.add_argument("--model", default="top", help="shipped model name or .pt path (gqcnn: top, all; completion: completion)")
+    p.add_argument("--views", default=None, choices=["top", "all"], help="view distribution (default: the model's own)")
+    p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 10)")
+    p.add_argument("--samples", type=int, default=10, help="completion: Monte-Carlo dropout samples")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--record", action="store_true", help="write the figures into the shipped model's card")
+    p.add_argument("--out", required=True, help="folder for metrics.json and plots")
+    p.set_defaults(func=cmd_eval)
 
     for name, text in NOT_BUILT.items():
         p = sub.add_parser(name, help=f"(not built yet) {text}")

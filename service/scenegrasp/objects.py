@@ -241,11 +241,11 @@ def object_names(spec: str) -> list[str]:
     raise ValueError(f"unknown object spec {spec!r}: use dev, dev-clutter, train, val, ycb:NAME,... or a folder of meshes")
 
 
+def load_any(name: str) -> ObjectModel | None:
+    """One object by an ``object_names`` entry: a set member's name or a mesh file path."""
+    return load_mesh_file(Path(name)) if os.sep in name else load_by_name(name)
+
+
 def load_objects(spec: str) -> list[ObjectModel]:
     """Every usable object of a SPEC (unusable train meshes, e.g. random_urdfs 168, are dropped)."""
-    out = []
-    for name in object_names(spec):
-        obj = load_mesh_file(Path(name)) if os.sep in name else load_by_name(name)
-        if obj is not None:
-            out.append(obj)
-    return out
+    return [obj for obj in map(load_any, object_names(spec)) if obj is not None]

@@ -7,6 +7,10 @@
   object pivot out of the pads when it is lifted and turned.
 - ``naive``: a top-down grasp at each segmented object's centroid, jaws across its narrow side
   (the minor principal axis of its points seen from above): the floor. It sees only the depth.
+- ``fcgqcnn``: the paper's baseline: the grasp network (shipped model ``top``) on the real
+  camera's depth image, objects segmented by perception; grasps approach along the camera's
+  optical axis. ``stg``, ``sag`` (grasp network ``all``) and ``sag-top``: the scene-completion
+  pipeline (pipeline.py). All three keep only grasps the Panda can reach.
 """
 
 from __future__ import annotations
@@ -84,11 +88,33 @@ class NaivePlanner:
         return out
 
 
+class PipelinePlanner:
+    """The service's pipeline (pipeline.py) as a benchmark planner: ``baseline`` is the paper's
+    FC-GQ-CNN on the real image, ``stg`` and ``sag`` the scene-completion planners; every method
+    drops grasps the Panda cannot reach (the paper executes the first kinematically feasible grasp)."""
+
+    def __init__(self, name: str, method: str, sag_model: str = "all", seed: int = 0):
+        from scenegrasp.pipeline import GraspPipeline
+
+        self.name, self.method, self.sag_model, self.seed = name, method, sag_model, seed
+        self.pipeline = GraspPipeline("cpu")
+
+    def plan(self, frame: Frame) -> list[Grasp]:
+        import torch
+
+        torch.manual_seed(self.seed)
+        return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_model=self.sag_model).grasps
+
+
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0) -> Planner:
     if name == "oracle":
         return OraclePlanner(objects, seed)
     if name == "naive":
         return NaivePlanner()
-    if name in ("fcgqcnn", "stg", "sag", "sag-top", "sag-all"):
-        raise NotImplementedError(f"planner {name!r} is not built yet (grasp network and scene-completion issues)")
-    raise ValueError(f"unknown planner {name!r}: use oracle or naive")
+    if name == "fcgqcnn":
+        return PipelinePlanner(name, "baseline", seed=seed)
+    if name == "stg":
+        return PipelinePlanner(name, "stg", seed=seed)
+    if name in ("sag", "sag-top"):
+        return PipelinePlanner(name, "sag", "all" if name == "sag" else "top", seed=seed)
+    raise ValueError(f"unknown planner {name!r}: use oracle, naive, fcgqcnn, stg, sag (grasp network 'all') or sag-top")

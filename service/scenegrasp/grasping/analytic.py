@@ -196,14 +196,12 @@ def robust_quality(scene: SceneGeometry, poses: np.ndarray, rng: np.random.Gener
     return closed.reshape(len(poses), samples).mean(axis=1)
 
 
-def sample_antipodal(mesh: trimesh.Trimesh, raycast: SceneGeometry, rng: np.random.Generator, n_points: int,
-                     n_approach: int = 8, mu: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
-    """Antipodal candidates on ``mesh`` (world frame): (poses (G, 4, 4), contact widths (G,)).
+def antipodal_pairs(mesh: trimesh.Trimesh, raycast: SceneGeometry, rng: np.random.Generator, n_points: int,
+                    mu: float = 0.6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Antipodal contact pairs on ``mesh`` (world frame): (centres (K, 3), unit axes (K, 3), widths (K,) m).
 
     Surface points are sampled by area; the opposite point is the first exit along the inward
-    normal; pairs wider than the stroke or outside a mu = ``mu`` friction cone are dropped; each
-    surviving pair gets ``n_approach`` approach directions around its axis (random phase) and
-    every grasp depth of DEPTHS.
+    normal; pairs wider than the stroke or outside a mu = ``mu`` friction cone are dropped.
     """
     pts, faces = trimesh.sample.sample_surface(mesh, n_points, seed=int(rng.integers(2**31)))
     n1 = mesh.face_normals[faces]
@@ -214,10 +212,17 @@ def sample_antipodal(mesh: trimesh.Trimesh, raycast: SceneGeometry, rng: np.rand
     cos_limit = np.cos(np.arctan(mu))
     keep = (np.isfinite(t) & (width < hand.MAX_OPENING - 0.004) & (width > 0.001)
             & (np.sum(-n1 * axis, axis=1) >= cos_limit) & (np.sum(n2 * axis, axis=1) >= cos_limit))
-    p1, p2, axis, width = pts[keep], p2[keep], axis[keep], width[keep]
-    if len(p1) == 0:
+    return (pts[keep] + p2[keep]) / 2, axis[keep], width[keep]
+
+
+def sample_antipodal(mesh: trimesh.Trimesh, raycast: SceneGeometry, rng: np.random.Generator, n_points: int,
+                     n_approach: int = 8, mu: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+    """Antipodal candidates on ``mesh`` (world frame): (poses (G, 4, 4), contact widths (G,)):
+    every pair of ``antipodal_pairs`` with ``n_approach`` approach directions around its axis
+    (random phase) and every grasp depth of DEPTHS."""
+    centres, axis, width = antipodal_pairs(mesh, raycast, rng, n_points, mu)
+    if len(centres) == 0:
         return np.zeros((0, 4, 4)), np.zeros(0)
-    centres = (p1 + p2) / 2
     # two unit vectors orthogonal to each axis
     helper = np.where(np.abs(axis[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
     u = np.cross(axis, helper)

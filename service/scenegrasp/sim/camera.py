@@ -1,12 +1,15 @@
 """Cameras and depth rendering.
 
-Rendering uses MuJoCo's own renderer (headless: MUJOCO_GL=egl, or osmesa) through the world's
-one "virtual" camera, re-posed and re-focused per frame, so any pose and any pinhole intrinsics
-work. Measured by ``scenegrasp speed`` on this machine's two CPU cores (median over the 13 dev
-objects, 640x480, camera at 45 deg): MuJoCo 19.9 ms for depth plus the mask (two render passes),
-open3d ray casting 7.3 ms for depth plus geometry ids in one pass. open3d is the faster; moving
-the renderer to it (rebuilding its scene from the world's poses each frame) is open work, and
-until then MuJoCo renders.
+Two renderers, each used where it is the faster (measured on this machine's two CPU cores,
+640x480, camera at 45 deg, medians over the 13 dev objects, `scenegrasp speed`):
+- ``DepthRenderer``: MuJoCo's renderer (headless: MUJOCO_GL=egl, or osmesa) through the world's
+  one "virtual" camera, re-posed and re-focused per frame, so any pose and any pinhole
+  intrinsics work: 19.9 ms for depth plus the mask (two render passes), on a world whose
+  objects move between frames (trials, clutter clearing).
+- ``raycast_depth``: open3d ray casting, 7.3 ms for depth plus geometry ids in one pass, but
+  its scene must be rebuilt whenever an object moves (about 18 ms per 16k-triangle YCB mesh),
+  so it serves static scenes seen from many cameras: the grasp network's training views and the
+  pipeline's views of an estimated scene.
 """
 
 from __future__ import annotations
@@ -124,3 +127,35 @@ def backproject(depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
     v, u = np.indices(depth.shape, dtype=np.float32)
     z = np.nan_to_num(depth, nan=0.0)
     return np.stack([(u - intr.cx) * z / intr.fx, (v - intr.cy) * z / intr.fy, z], axis=-1)
+
+
+def pixel_rays(pose: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """(H * W, 6) world-frame rays (origin, direction) of every pixel, row-major; each direction
+    has unit length along the optical axis, so a ray's hit distance is the pixel's depth."""
+    v, u = np.indices((intr.height, intr.width), dtype=np.float64)
+    dirs = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
+    dirs = dirs @ pose[:3, :3].T
+    return np.hstack([np.broadcast_to(pose[:3, 3], dirs.shape), dirs]).astype(np.float32)
+
+
+def raycast_depth(raycaster, pose: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (H, W) float32 m (0 = nothing) and geometry ids (H, W) int64 (-1 = nothing) seen
+    through ``intr`` from ``pose`` in an open3d ``t.geometry.RaycastingScene``."""
+    import open3d as o3d
+
+    ans = raycaster.cast_rays(o3d.core.Tensor(pixel_rays(pose, intr)))
+    t = ans["t_hit"].numpy().reshape(intr.height, intr.width)
+    ids = ans["geometry_ids"].numpy().astype(np.int64).reshape(intr.height, intr.width)
+    hit = np.isfinite(t)
+    return np.where(hit, t, 0.0).astype(np.float32), np.where(hit, ids, -1)
+
+
+def table_triangles(half: float = 1.0):
+    """The table top z = 0 as a square of side 2 ``half`` m, an open3d tensor TriangleMesh for ray casting."""
+    import open3d as o3d
+
+    mesh = o3d.t.geometry.TriangleMesh()
+    mesh.vertex.positions = o3d.core.Tensor(np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0],
+                                                      [-half, half, 0]], np.float32))
+    mesh.triangle.indices = o3d.core.Tensor(np.array([[0, 1, 2], [0, 2, 3]], np.int32))
+    return mesh

@@ -277,6 +277,14 @@ def stable_orientation(obj: ObjectModel) -> np.ndarray:
     return transforms[int(np.argmax(probs))][:3, :3]
 
 
+def random_stable_rotation(mesh: trimesh.Trimesh, rng: np.random.Generator) -> np.ndarray:
+    """(3, 3) a stable resting rotation of ``mesh``, drawn by trimesh's probability of each pose."""
+    transforms, probs = trimesh.poses.compute_stable_poses(mesh.convex_hull, n_samples=1)
+    if len(probs) == 0:
+        return np.eye(3)
+    return transforms[rng.choice(len(probs), p=probs / probs.sum())][:3, :3]
+
+
 def resting_height(obj: ObjectModel, rotation: np.ndarray) -> float:
     """z (m) of the body origin that puts the rotated object's lowest point on the table."""
     return float(-np.min(obj.mesh.vertices @ rotation[2, :]))

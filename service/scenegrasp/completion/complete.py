@@ -1,0 +1,93 @@
+"""Shape completion of one segmented object, and its mesh.
+
+1. frame the observed points in the camera-aligned grid (voxel.py) and voxelize them;
+2. T Monte-Carlo dropout passes of the network: mean occupancy and per-voxel variance;
+3. merge the mean with the observed voxels (what was seen is occupied), drop voxels below the
+   table, marching cubes (scikit-image) at 0.5 on the zero-padded grid, a light Taubin smoothing
+   (trimesh; it does not shrink the shape as Laplacian smoothing would), back to the world frame
+   and clamped at the table top;
+4. on request, one mesh per Monte-Carlo sample (for uncertainty-aware grasp ranking).
+Collision shapes for MuJoCo: ``collision_pieces`` (the world's coacd convex decomposition).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import trimesh
+from skimage import measure
+
+from scenegrasp.completion import network
+from scenegrasp.completion.voxel import Framing
+from scenegrasp.geometry import invert, transform_points
+
+SAMPLES = 10
+SMOOTHING_ITERATIONS = 5
+
+
+@dataclass
+class Completion:
+    """mesh: world-frame trimesh; mean, variance: (G, G, G) occupancy statistics over the samples;
+    framing: the grid's placement in the camera frame; sample_meshes: one per MC sample (on request)."""
+
+    mesh: trimesh.Trimesh | None
+    mean: np.ndarray
+    variance: np.ndarray
+    framing: Framing
+    sample_meshes: list[trimesh.Trimesh] = field(default_factory=list)
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def occupancy_mesh(occupancy: np.ndarray, framing: Framing, camera_pose: np.ndarray, table_z: float = 0.0,
+                   smooth: bool = True) -> trimesh.Trimesh | None:
+    """World-frame surface (level 0.5) of an occupancy grid (G, G, G) in [0, 1], or None if empty."""
+    centres_world_z = transform_points(camera_pose, framing.centres())[:, 2].reshape(occupancy.shape)
+    volume = np.where(centres_world_z >= table_z, occupancy, 0.0)
+    if volume.max() < 0.5:
+        return None
+    verts, faces, _, _ = measure.marching_cubes(np.pad(volume, 1), level=0.5)
+    verts_cam = framing.grid_to_camera(verts - 1 + 0.5)
+    mesh = trimesh.Trimesh(transform_points(camera_pose, verts_cam), faces[:, ::-1], process=False)
+    if smooth:
+        trimesh.smoothing.filter_taubin(mesh, iterations=SMOOTHING_ITERATIONS)
+    mesh.vertices[:, 2] = np.maximum(mesh.vertices[:, 2], table_z)
+    return mesh
+
+
+class ShapeCompleter:
+    """A loaded completion network kept warm on ``device``."""
+
+    def __init__(self, model: str = "completion", device: str = "cpu", samples: int = SAMPLES):
+        self.net, self.card = network.load(model, device)
+        self.device, self.samples, self.name = device, samples, str(model)
+
+    def complete(self, points_world: np.ndarray, camera_pose: np.ndarray, table_z: float = 0.0,
+                 sample_meshes: bool = False) -> Completion:
+        """Complete one object from its observed world points (N, 3) seen from ``camera_pose``."""
+        t0 = time.perf_counter()
+        points_cam = transform_points(invert(camera_pose), points_world)
+        framing = Framing.of_points(points_cam, self.net.grid)
+        observed = framing.occupancy(points_cam)
+        x = torch.from_numpy(observed.astype(np.float32))[None, None].to(self.device)
+        t1 = time.perf_counter()
+        probs = self.net.mc_samples(x, self.samples).cpu().numpy()
+        t2 = time.perf_counter()
+        mean, variance = probs.mean(axis=0), probs.var(axis=0)
+        mesh = occupancy_mesh(np.maximum(mean, observed), framing, camera_pose, table_z)
+        t3 = time.perf_counter()
+        out = Completion(mesh, mean, variance, framing)
+        if sample_meshes:
+            out.sample_meshes = [m for m in (occupancy_mesh(np.maximum(p, observed), framing, camera_pose, table_z)
+                                             for p in probs) if m is not None]
+        out.timings_ms = {"voxelize": 1e3 * (t1 - t0), "network": 1e3 * (t2 - t1), "mesh": 1e3 * (t3 - t2)}
+        return out
+
+
+def collision_pieces(mesh: trimesh.Trimesh) -> list[np.ndarray]:
+    """Convex pieces (vertex arrays) of a completed mesh for MuJoCo (coacd, cached by mesh hash)."""
+    from scenegrasp.objects import convex_decomposition
+
+    return convex_decomposition(mesh)

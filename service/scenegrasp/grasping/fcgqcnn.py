@@ -1,0 +1,70 @@
+"""The fully convolutional grasp-quality network (FC-GQ-CNN, Dex-Net 4.0 design, scaled to 48 px).
+
+Trained on CROP x CROP crops (the crop minus the grasp depth, metres), evaluated on whole metric
+images: every fully connected layer is a VALID convolution, so a (1, H, W) input gives
+(N_ANGLES, (H - CROP) // STRIDE + 1, (W - CROP) // STRIDE + 1) success logits, one per angle
+bin and crop position (image_grasps.py has the geometry). Layers: conv 5x5, conv 5x5, pool 2,
+conv 3x3, conv 3x3, pool 2, then "fc" 8x8 -> FC, 1x1 -> FC, 1x1 -> N_ANGLES; ``width`` scales the
+channels (1.0: 16, 16, 32, 32, 128).
+
+The input is clipped to +-DEPTH_CLIP m around the grasp depth and scaled by DEPTH_SCALE inside
+the network, so training and dense evaluation cannot disagree about normalisation.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from scenegrasp.grasping.image_grasps import CROP, N_ANGLES, PIXEL_SIZE, STRIDE
+
+DEPTH_CLIP = 0.10  # m
+DEPTH_SCALE = 20.0  # 1/m: +-5 cm becomes +-1
+WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
+
+
+class FCGQCNN(nn.Module):
+    def __init__(self, width: float = 1.0):
+        super().__init__()
+        c1, c2, fc = int(16 * width), int(32 * width), int(128 * width)
+        self.width = width
+        self.features = nn.Sequential(
+            nn.Conv2d(1, c1, 5), nn.ReLU(inplace=True), nn.Conv2d(c1, c1, 5), nn.ReLU(inplace=True), nn.MaxPool2d(2),
+            nn.Conv2d(c1, c2, 3), nn.ReLU(inplace=True), nn.Conv2d(c2, c2, 3), nn.ReLU(inplace=True), nn.MaxPool2d(2))
+        self.head = nn.Sequential(
+            nn.Conv2d(c2, fc, 8), nn.ReLU(inplace=True), nn.Conv2d(fc, fc, 1), nn.ReLU(inplace=True),
+            nn.Conv2d(fc, N_ANGLES, 1))
+
+    def forward(self, relative_depth: torch.Tensor) -> torch.Tensor:
+        """(N, 1, H, W) depth minus grasp depth (m) -> (N, N_ANGLES, H', W') success logits."""
+        x = relative_depth.clamp(-DEPTH_CLIP, DEPTH_CLIP) * DEPTH_SCALE
+        return self.head(self.features(x))
+
+    def crop_logits(self, crops: torch.Tensor) -> torch.Tensor:
+        """(N, CROP, CROP) crops -> (N, N_ANGLES) logits."""
+        return self.forward(crops[:, None]).flatten(1)
+
+
+def save(model: FCGQCNN, path: Path, card: dict) -> None:
+    """Weights at ``path`` (.pt) and the model card beside it (.json)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(model.state_dict(), path)
+    card = {"width": model.width, "crop_px": CROP, "pixel_size_m": PIXEL_SIZE, "stride_px": STRIDE,
+            "angle_bins": N_ANGLES} | card
+    path.with_suffix(".json").write_text(json.dumps(card, indent=1))
+
+
+def load(name_or_path: str | Path, device: str = "cpu") -> tuple[FCGQCNN, dict]:
+    """A shipped model by name (``top``, ``all``) or a .pt path, in eval mode, with its card."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = WEIGHTS_DIR / f"gqcnn_{name_or_path}.pt"
+    if not path.exists():
+        raise FileNotFoundError(f"no grasp network weights at {path}: train them with `scenegrasp train gqcnn`")
+    card = json.loads(path.with_suffix(".json").read_text()) if path.with_suffix(".json").exists() else {}
+    model = FCGQCNN(card.get("width", 1.0))
+    model.load_state_dict(torch.load(path, map_location=device, weights_only=True))
+    return model.to(device).eval(), card

@@ -1,0 +1,118 @@
+"""The grasp policy: one depth view in, ranked 6-DoF grasps out, by dense FC-GQ-CNN evaluation.
+
+For each object of the mask (or for the whole valid image when there is no mask):
+1. cut its bounding box plus half a crop out of the hole-filled depth image and resample it to a
+   metric image (image_grasps.PIXEL_SIZE at the object's median depth);
+2. tile the grasp depth: DEPTH_BINS depths every DEPTH_STEP from just past the object's nearest
+   point, and run the network once over the stack (every angle bin at every crop position);
+3. keep, per crop position, its best depth and angle, only where the grasp centre lies on the
+   object; non-maximum suppression (NMS_RADIUS) and the top-k of what remains;
+4. turn each into a 6-DoF grasp in the world (approach along the optical axis, DESIGN TCP
+   frame), with the jaw opening read off the depth profile along the closing axis.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+from scenegrasp.grasping import fcgqcnn
+from scenegrasp.grasping.grasp import Grasp
+from scenegrasp.grasping.image_grasps import (CENTRE, CROP, PIXEL_SIZE, STRIDE, bin_angles, fill_holes,
+                                               image_grasp_poses, resample_to_metric)
+from scenegrasp.sim import hand
+from scenegrasp.sim.camera import Intrinsics
+
+DEPTH_BINS = 8
+DEPTH_STEP = 0.01  # m
+FIRST_DEPTH = 0.005  # m past the object's nearest point
+NMS_RADIUS = 0.02  # m between kept grasp centres
+WIDTH_MARGIN = 0.01  # m added to the measured object width for the pre-grasp opening
+
+
+@dataclass
+class PolicyResult:
+    grasps: list[Grasp]
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class GraspPolicy:
+    """A loaded FC-GQ-CNN (``model``: shipped name or .pt path) kept warm on ``device``."""
+
+    def __init__(self, model: str = "top", device: str = "cpu"):
+        self.net, self.card = fcgqcnn.load(model, device)
+        self.device = device
+        self.name = str(model)
+
+    def plan(self, depth: np.ndarray, intr: Intrinsics, camera_pose: np.ndarray, mask: np.ndarray | None = None,
+             top_k: int = 20, view: str = "") -> PolicyResult:
+        """Ranked grasps (best first) from depth (H, W) m, intrinsics, camera-to-world pose (4, 4)
+        and an optional object mask (H, W) int (0 = not an object, k > 0 = object k)."""
+        timings = {"resample": 0.0, "network": 0.0, "select": 0.0}
+        filled = fill_holes(depth)
+        if mask is None:
+            mask = (filled > 0).astype(np.int32)
+        candidates = []
+        for obj in np.unique(mask[mask > 0]):
+            candidates += self._plan_object(filled, intr, camera_pose, mask == obj, int(obj), top_k, timings)
+        candidates.sort(key=lambda g: -g.quality)
+        for g in candidates:
+            g.view = view
+        return PolicyResult(candidates[:top_k], {k: round(v * 1e3, 2) for k, v in timings.items()})
+
+    def _plan_object(self, depth, intr, camera_pose, obj_mask, obj_id, top_k, timings) -> list[Grasp]:
+        t0 = time.perf_counter()
+        z = depth[obj_mask]
+        z = z[z > 0]
+        if len(z) < 10:
+            return []
+        z_ref = float(np.median(z))
+        margin = int(np.ceil((CROP / 2 + 2) * PIXEL_SIZE * intr.fx / z_ref))
+        rows, cols = np.nonzero(obj_mask)
+        r0, r1 = max(rows.min() - margin, 0), min(rows.max() + margin + 1, intr.height)
+        c0, c1 = max(cols.min() - margin, 0), min(cols.max() + margin + 1, intr.width)
+        roi_intr = Intrinsics(intr.fx, intr.fy, intr.cx - c0, intr.cy - r0, c1 - c0, r1 - r0)
+        image, metric = resample_to_metric(depth[r0:r1, c0:c1], roi_intr, z_ref)
+        on_object, _ = resample_to_metric(obj_mask[r0:r1, c0:c1].astype(np.float32), roi_intr, z_ref)
+        if min(image.shape) < CROP:
+            return []
+        near = float(np.percentile(z, 1))
+        depths = near + FIRST_DEPTH + DEPTH_STEP * np.arange(DEPTH_BINS)
+        t1 = time.perf_counter()
+        with torch.no_grad():
+            x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
+            prob = torch.sigmoid(self.net(x)).cpu().numpy()  # (D, A, H', W')
+        t2 = time.perf_counter()
+        d_best, a_best = np.unravel_index(prob.reshape(-1, prob.shape[2], prob.shape[3]).argmax(axis=0), prob.shape[:2])
+        q = prob.max(axis=(0, 1))
+        iy, ix = np.indices(q.shape)
+        u, v = ix * STRIDE + CENTRE, iy * STRIDE + CENTRE
+        q = np.where(on_object[np.round(v).astype(int), np.round(u).astype(int)] > 0.5, q, 0.0)
+        radius = max(int(round(NMS_RADIUS / PIXEL_SIZE / STRIDE)), 1)
+        peaks = (q > 0) & (q >= ndimage.maximum_filter(q, size=2 * radius + 1, mode="constant"))
+        order = np.argsort(-q[peaks])[:top_k]
+        sel = tuple(a[peaks][order] for a in (iy, ix))
+        angles, gdepths = bin_angles()[a_best[sel]], depths[d_best[sel]]
+        poses = image_grasp_poses(u[sel], v[sel], angles, gdepths, metric, camera_pose)
+        widths = [_jaw_opening(image, u[sel][k], v[sel][k], angles[k], gdepths[k]) for k in range(len(angles))]
+        out = [Grasp(poses[k], widths[k], float(q[sel][k]), obj_id, "") for k in range(len(angles))]
+        timings["resample"] += t1 - t0
+        timings["network"] += t2 - t1
+        timings["select"] += time.perf_counter() - t2
+        return out
+
+
+def _jaw_opening(image: np.ndarray, u: float, v: float, angle: float, depth: float) -> float:
+    """Pre-grasp jaw opening (m): twice the farthest point along the closing axis, within the
+    stroke, whose surface the fingertips would reach at this grasp depth, plus WIDTH_MARGIN."""
+    offsets = np.arange(-hand.MAX_OPENING / 2, hand.MAX_OPENING / 2 + 1e-9, PIXEL_SIZE / 2)
+    cols = np.clip(np.round(u + offsets / PIXEL_SIZE * np.cos(angle)).astype(int), 0, image.shape[1] - 1)
+    rows = np.clip(np.round(v + offsets / PIXEL_SIZE * np.sin(angle)).astype(int), 0, image.shape[0] - 1)
+    reached = image[rows, cols] < depth + hand.FINGERTIP_BEYOND_TCP
+    if not reached.any():
+        return hand.MAX_OPENING
+    return float(min(2 * np.abs(offsets[reached]).max() + WIDTH_MARGIN, hand.MAX_OPENING))

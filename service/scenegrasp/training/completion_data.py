@@ -1,0 +1,152 @@
+"""`scenegrasp datagen completion`: (partial voxel grid, complete voxel grid) pairs.
+
+Each pair: one object (train objects only) in a random stable pose and yaw on the table, seen by
+the real camera model (Kinect-360 intrinsics, the real sensor noise of sim/sensor.py) from the
+upper hemisphere (ELEVATION) at a Kinect-like distance. Only the pixels around the object are
+ray cast (open3d), so a view costs a few milliseconds. The observed points are those more than
+perception's TABLE_MARGIN above the table, as the pipeline will see them; they set the framing
+(completion/voxel.py) and are voxelized into the input. The target is the object's solid in the
+same framing: voxels whose centre is inside any of its convex pieces (pybullet's random_urdfs
+are unions of overlapping convex parts, where a ray-parity inside test fails) or that its
+surface passes through.
+
+Grids are stored bit-packed (np.packbits over the flattened C-order grid).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from scenegrasp.completion.voxel import GRID, Framing, inside_convex_pieces
+from scenegrasp.geometry import camera_on_sphere, invert, make_pose, rotation_z, transform_points
+from scenegrasp.grasping.analytic import SceneGeometry
+from scenegrasp.objects import load_any
+from scenegrasp.perception import TABLE_MARGIN
+from scenegrasp.sim.camera import KINECT, Intrinsics, backproject, raycast_depth, table_triangles
+from scenegrasp.sim.sensor import kinect_depth
+from scenegrasp.sim.world import random_stable_rotation, resting_height
+from scenegrasp.training import shards
+
+ELEVATION = (np.deg2rad(20.0), np.deg2rad(90.0))
+DISTANCE = (0.85, 1.1)  # m: beyond the Kinect's 0.8 m minimum range, about the real camera's 0.95 m
+SHARD_OBJECTS = 10
+MIN_POINTS = 30  # views with fewer observed points are dropped (the pipeline would not see an object)
+
+
+@dataclass(frozen=True)
+class CompletionDataConfig:
+    objects: list[str]
+    views_per_object: int = 30
+    grid: int = GRID
+    seed: int = 0
+
+    @property
+    def n_shards(self) -> int:
+        return -(-len(self.objects) // SHARD_OBJECTS)
+
+
+@dataclass
+class PartialView:
+    """What one camera sees of one object: points_cam (N, 3) observed points in the camera frame,
+    camera_pose (4, 4) camera-to-world, object_pose (4, 4) object-to-world."""
+
+    points_cam: np.ndarray
+    camera_pose: np.ndarray
+    object_pose: np.ndarray
+
+
+def render_partial(obj, object_pose: np.ndarray, camera_pose: np.ndarray, rng: np.random.Generator,
+                   intr: Intrinsics = KINECT) -> PartialView:
+    """The observed points of ``obj`` at ``object_pose`` seen through ``intr`` from ``camera_pose``,
+    with the real sensor model; only the object's pixel box (plus a margin) is cast."""
+    mesh = obj.mesh.copy()
+    mesh.apply_transform(object_pose)
+    scene = SceneGeometry([mesh])
+    scene.raycaster.add_triangles(table_triangles())
+    corners = transform_points(invert(camera_pose), trimesh.bounds.corners(mesh.bounds))
+    u = intr.fx * corners[:, 0] / corners[:, 2] + intr.cx
+    v = intr.fy * corners[:, 1] / corners[:, 2] + intr.cy
+    c0, c1 = int(max(np.floor(u.min()) - 8, 0)), int(min(np.ceil(u.max()) + 9, intr.width))
+    r0, r1 = int(max(np.floor(v.min()) - 8, 0)), int(min(np.ceil(v.max()) + 9, intr.height))
+    roi = Intrinsics(intr.fx, intr.fy, intr.cx - c0, intr.cy - r0, max(c1 - c0, 1), max(r1 - r0, 1))
+    clean, _ = raycast_depth(scene.raycaster, camera_pose, roi)
+    depth = kinect_depth(clean, roi, rng)
+    pts = backproject(depth, roi)[depth > 0].astype(np.float64)
+    world = transform_points(camera_pose, pts)
+    keep = world[:, 2] > TABLE_MARGIN
+    return PartialView(pts[keep], camera_pose, object_pose)
+
+
+def complete_occupancy(obj, view: PartialView, framing: Framing, rng: np.random.Generator) -> np.ndarray:
+    """(G, G, G) bool: the object's voxels: those whose centre lies inside one of its convex
+    pieces, and those its surface passes through (dense surface samples), as the observed
+    surface voxels are."""
+    centres_obj = transform_points(invert(view.object_pose) @ view.camera_pose, framing.centres())
+    inside = inside_convex_pieces(centres_obj, obj.pieces).reshape((framing.grid,) * 3)
+    n = int(np.clip(8 * obj.mesh.area / framing.voxel ** 2, 2000, 60000))
+    surface, _ = trimesh.sample.sample_surface(obj.mesh, n, seed=int(rng.integers(2**31)))
+    return inside | framing.occupancy(transform_points(invert(view.camera_pose) @ view.object_pose, surface))
+
+
+def random_view(obj, rng: np.random.Generator) -> PartialView:
+    """A random stable pose and hemisphere camera for ``obj``."""
+    rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ random_stable_rotation(obj.mesh, rng)
+    object_pose = make_pose(rot, [*rng.uniform(-0.1, 0.1, 2), resting_height(obj, rot)])
+    target = transform_points(object_pose, obj.mesh.centroid[None])[0]
+    camera = camera_on_sphere(target + rng.uniform(-0.02, 0.02, 3), rng.uniform(*DISTANCE),
+                              rng.uniform(*ELEVATION), rng.uniform(0, 2 * np.pi))
+    return render_partial(obj, object_pose, camera, rng)
+
+
+def make_shard(config: CompletionDataConfig, shard: int) -> dict[str, np.ndarray]:
+    """Every pair of the objects of shard ``shard``: inputs and targets (P, G^3 / 8) uint8 packed,
+    origins (P, 3), voxel (P,), camera and object poses (P, 4, 4), object (P,) index into names."""
+    rng = np.random.default_rng([config.seed, shard])
+    names = config.objects[shard * SHARD_OBJECTS:(shard + 1) * SHARD_OBJECTS]
+    rows = {k: [] for k in ("inputs", "targets", "origins", "voxel", "camera_poses", "object_poses", "object")}
+    for k, name in enumerate(names):
+        obj = load_any(name)
+        if obj is None:
+            continue
+        for _ in range(config.views_per_object):
+            view = random_view(obj, rng)
+            if len(view.points_cam) < MIN_POINTS:
+                continue
+            framing = Framing.of_points(view.points_cam, config.grid)
+            rows["inputs"].append(np.packbits(framing.occupancy(view.points_cam).ravel()))
+            rows["targets"].append(np.packbits(complete_occupancy(obj, view, framing, rng).ravel()))
+            rows["origins"].append(framing.origin)
+            rows["voxel"].append(framing.voxel)
+            rows["camera_poses"].append(view.camera_pose)
+            rows["object_poses"].append(view.object_pose)
+            rows["object"].append(k)
+    bits = (config.grid ** 3 + 7) // 8
+    empty = {"inputs": (0, bits), "targets": (0, bits), "origins": (0, 3), "voxel": (0,), "camera_poses": (0, 4, 4),
+             "object_poses": (0, 4, 4), "object": (0,)}
+    out = {k: np.array(v) if v else np.zeros(empty[k]) for k, v in rows.items()}
+    out["inputs"], out["targets"] = out["inputs"].astype(np.uint8), out["targets"].astype(np.uint8)
+    out["object"] = out["object"].astype(np.int32)
+    out["names"] = np.array(names)
+    return out
+
+
+def generate(config: CompletionDataConfig, out: Path, workers: int = 2, ray_address: str | None = None) -> dict:
+    """Write every missing shard; returns pairs written, seconds and pairs per second."""
+    return shards.run(make_shard, config, config.n_shards, out, "datagen completion", "voxel", "pairs",
+                      workers, ray_address)
+
+
+KEYS = ("inputs", "targets", "origins", "voxel", "camera_poses", "object_poses", "object")
+
+
+def load_pairs(folder: Path) -> dict[str, np.ndarray]:
+    return shards.load(folder, KEYS, "datagen completion")
+
+
+def unpack(packed: np.ndarray, grid: int) -> np.ndarray:
+    """(P, G^3 / 8) packed bits -> (P, G, G, G) bool."""
+    return np.unpackbits(packed, axis=-1, count=grid ** 3).reshape(-1, grid, grid, grid).astype(bool)

@@ -1,0 +1,315 @@
+"""`scenegrasp train completion` and `scenegrasp eval completion`.
+
+Training: Adam, binary cross-entropy per voxel (the Lundell 2019 loss), mirror augmentation
+about the camera's vertical plane (x -> -x: a mirrored scene is a real scene); the epoch with the
+best validation IoU (OBJECTS.md ``val`` objects) is kept.
+
+Evaluation, on objects never trained on: each view is completed by the network (T MC samples,
+mean thresholded at 0.5, merged with the observed voxels) and compared with the object's
+solid in the same grid (IoU) and with its surface in the world (Chamfer distance: the mean of
+both directed mean nearest-neighbour distances between 2000 surface samples, in mm), beside
+``observed`` (the observed voxels / points alone) and ``baseline``: the convex hull of the
+observed points together with their shadow on the table (the hull extruded down to the
+table), a common geometric completion.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+from scipy.spatial import Delaunay, cKDTree
+from tqdm import tqdm
+
+from scenegrasp.completion import network
+from scenegrasp.completion.complete import occupancy_mesh
+from scenegrasp.completion.voxel import Framing
+from scenegrasp.geometry import transform_points
+from scenegrasp.training.completion_data import CompletionDataConfig, generate, load_pairs, unpack
+
+CHAMFER_SAMPLES = 2000
+
+
+@dataclass(frozen=True)
+class CompletionTrainConfig:
+    data: str
+    val_data: str
+    epochs: int = 20
+    width: float = 1.0
+    fc: int = 512
+    batch: int = 32
+    lr: float = 1e-3
+    seed: int = 0
+    max_minutes: float = 60.0
+    threads: int = 2
+
+
+def iou(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(B,) intersection over union of boolean grids (B, G, G, G)."""
+    axes = tuple(range(1, pred.ndim))
+    union = np.logical_or(pred, target).sum(axis=axes)
+    return np.where(union > 0, np.logical_and(pred, target).sum(axis=axes) / np.maximum(union, 1), 1.0)
+
+
+@torch.no_grad()
+def predict_grids(model: network.CompletionNet, inputs: np.ndarray, batch: int = 64) -> np.ndarray:
+    """(B, G, G, G) deterministic (dropout off) occupancy probabilities of packed inputs."""
+    model.eval()
+    out = []
+    for s in range(0, len(inputs), batch):
+        x = torch.from_numpy(unpack(inputs[s:s + batch], model.grid).astype(np.float32))[:, None]
+        out.append(torch.sigmoid(model(x))[:, 0].numpy())
+    return np.concatenate(out) if out else np.zeros((0,) + (model.grid,) * 3)
+
+
+def train(config: CompletionTrainConfig, out: Path, name: str, report: Path | None = None, log_every: int = 20) -> dict:
+    """Train, keep the best validation-IoU epoch, write OUT/NAME.pt, its card and a loss curve PNG."""
+    torch.manual_seed(config.seed)
+    torch.set_num_threads(config.threads)
+    torch.set_flush_denormal(True)
+    rng = np.random.default_rng(config.seed)
+    data = load_pairs(Path(config.data))
+    val = load_pairs(Path(config.val_data))
+    grid = round(np.cbrt(data["inputs"].shape[1] * 8))
+    model = network.CompletionNet(config.width, grid, config.fc)
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    loss_fn = torch.nn.BCEWithLogitsLoss()
+    steps_per_epoch = -(-len(data["inputs"]) // config.batch)
+    history = {"step": [], "train_loss": [], "val_epoch_step": [], "val_iou": []}
+    val_targets = unpack(val["targets"], grid)
+    val_observed = unpack(val["inputs"], grid)
+    best, best_state, start, step, running = None, None, time.perf_counter(), 0, []
+    for epoch in range(config.epochs):
+        model.train()
+        order = rng.permutation(len(data["inputs"]))
+        bar = tqdm(range(steps_per_epoch), desc=f"train completion epoch {epoch + 1}/{config.epochs}", unit="batch")
+        for b in bar:
+            idx = np.sort(order[b * config.batch:(b + 1) * config.batch])
+            x = torch.from_numpy(unpack(data["inputs"][idx], grid).astype(np.float32))[:, None]
+            y = torch.from_numpy(unpack(data["targets"][idx], grid).astype(np.float32))[:, None]
+            if rng.random() < 0.5:  # mirror about the camera's y-z plane
+                x, y = x.flip(2), y.flip(2)
+            loss = loss_fn(model(x), y)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            step += 1
+            running.append(loss.item())
+            if step % log_every == 0:
+                history["step"].append(step)
+                history["train_loss"].append(float(np.mean(running)))
+                bar.set_postfix(loss=f"{np.mean(running):.4f}")
+                running = []
+            if time.perf_counter() - start > config.max_minutes * 60:
+                break
+        pred = np.maximum(predict_grids(model, val["inputs"]) >= 0.5, val_observed)
+        val_iou = float(np.mean(iou(pred, val_targets)))
+        history["val_epoch_step"].append(step)
+        history["val_iou"].append(val_iou)
+        print(f"epoch {epoch + 1}: validation IoU {val_iou:.3f}", file=sys.stderr)
+        if best is None or val_iou > best["iou"]:
+            best = {"iou": val_iou, "observed_iou": float(np.mean(iou(val_observed, val_targets))), "epoch": epoch + 1}
+            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+        if time.perf_counter() - start > config.max_minutes * 60:
+            break
+    minutes = (time.perf_counter() - start) / 60
+    model.load_state_dict(best_state)
+    report = report or out
+    report.mkdir(parents=True, exist_ok=True)
+    _plot_history(history, report / f"{name}_loss.png", name)
+    card = {"name": name, "command": " ".join(["scenegrasp"] + sys.argv[1:]) if sys.argv[0].endswith("scenegrasp") else "",
+            "config": asdict(config), "train_pairs": int(len(data["inputs"])), "train_objects": int(len(data["names"])),
+            "val_pairs": int(len(val["inputs"])), "val_objects": int(len(val["names"])),
+            "parameters": int(sum(p.numel() for p in model.parameters())), "steps": step, "minutes": round(minutes, 1),
+            "machine": f"{platform.processor() or platform.machine()}, {config.threads} threads, torch {torch.__version__}",
+            "validation": best, "history": history}
+    network.save(model, out / f"{name}.pt", card)
+    return {k: card[k] for k in ("name", "train_pairs", "val_pairs", "parameters", "steps", "minutes", "validation")}
+
+
+def _plot_history(history: dict, path: Path, name: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(history["step"], history["train_loss"], label="train BCE")
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss")
+    ax2 = ax.twinx()
+    ax2.plot(history["val_epoch_step"], history["val_iou"], "o-", color="C1", label="validation IoU")
+    ax2.set_ylabel("IoU")
+    ax.set_title(f"completion network '{name}'")
+    fig.legend(loc="upper center", ncol=2, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def hull_to_table(points_world: np.ndarray, table_z: float = 0.0) -> trimesh.Trimesh:
+    """The baseline completion: convex hull of the observed points and their projection onto the table."""
+    shadow = points_world.copy()
+    shadow[:, 2] = table_z
+    return trimesh.convex.convex_hull(np.vstack([points_world, shadow]))
+
+
+def chamfer_mm(a: np.ndarray, b: np.ndarray) -> float:
+    """Symmetric Chamfer distance (mean of both directed mean nearest-neighbour distances), mm."""
+    if len(a) == 0 or len(b) == 0:
+        return float("nan")
+    return 500.0 * (cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+
+
+def _surface(mesh: trimesh.Trimesh | None, rng: np.random.Generator) -> np.ndarray:
+    if mesh is None or len(mesh.faces) == 0:
+        return np.zeros((0, 3))
+    return trimesh.sample.sample_surface(mesh, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0]
+
+
+def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir: Path, samples: int,
+           workers: int) -> tuple[dict, dict, list, dict]:
+    """Synthesize ``config`` into ``data_dir`` and score every view: (metrics by method, per-object
+    metrics by object and method, example grids for the PNG, datagen summary)."""
+    from scenegrasp.objects import load_any
+
+    summary = generate(config, data_dir, workers)
+    data = load_pairs(data_dir)
+    rng = np.random.default_rng(config.seed)
+    torch.manual_seed(config.seed)  # the Monte-Carlo dropout masks
+    methods = ("network", "observed", "baseline")
+    rows = {m: {"iou": [], "chamfer_mm": []} for m in methods}
+    per_object: dict[str, dict] = {}
+    examples = []
+    for k, name in enumerate(tqdm(data["names"], desc="eval completion", unit="object")):
+        sel = np.flatnonzero(data["object"] == k)
+        obj = load_any(str(name)) if len(sel) else None
+        if obj is None:
+            continue
+        stats = {m: {"iou": [], "chamfer_mm": []} for m in methods}
+        for i in sel:
+            framing = Framing(data["origins"][i], float(data["voxel"][i]), model.grid)
+            cam = data["camera_poses"][i]
+            observed = unpack(data["inputs"][i:i + 1], model.grid)[0]
+            target = unpack(data["targets"][i:i + 1], model.grid)[0]
+            mean = model.mc_samples(torch.from_numpy(observed.astype(np.float32))[None, None], samples).mean(dim=0).numpy()
+            pred = np.maximum(mean >= 0.5, observed)
+            gt_mesh = obj.mesh.copy()
+            gt_mesh.apply_transform(data["object_poses"][i])
+            gt = _surface(gt_mesh, rng)
+            centres_world = transform_points(cam, framing.centres())
+            observed_points = centres_world[observed.ravel()]
+            hull = hull_to_table(observed_points)
+            hull_grid = (Delaunay(hull.vertices).find_simplex(centres_world) >= 0).reshape(observed.shape)
+            for method, grid_pred, surface in (("network", pred, _surface(occupancy_mesh(np.maximum(mean, observed), framing, cam), rng)),
+                                               ("observed", observed, observed_points),
+                                               ("baseline", hull_grid, _surface(hull, rng))):
+                stats[method]["iou"].append(float(iou(grid_pred[None], target[None])[0]))
+                stats[method]["chamfer_mm"].append(chamfer_mm(surface, gt))
+            if len(examples) < 6 and i == sel[0]:
+                examples.append((str(name), observed, pred, target))
+        per_object[str(name)] = {m: {key: float(np.nanmean(v)) for key, v in s.items()} for m, s in stats.items()}
+        for m in methods:
+            for key in rows[m]:
+                rows[m][key] += stats[m][key]
+    metrics = {m: {key: float(np.nanmean(v)) if v else float("nan") for key, v in r.items()} for m, r in rows.items()}
+    return metrics, per_object, examples, summary
+
+
+CHECK = {"views_per_object": 1, "seed": 7, "objects": 3}  # the model card's fast-subset figure (tests)
+
+
+def fast_check(model_name: str, objects: str, seed: int, views_per_object: int, samples: int) -> dict:
+    """The model card's fast-subset figure, recomputed (a few objects, one view each)."""
+    import tempfile
+
+    model, _ = network.load(model_name)
+    config = CompletionDataConfig(objects=objects.split(","), views_per_object=views_per_object, grid=model.grid, seed=seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        metrics, _, _, _ = _score(model, config, Path(tmp), samples, workers=1)
+    return metrics
+
+
+def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views_per_object: int = 10,
+                     samples: int = 10, workers: int = 2, record: bool = False) -> dict:
+    """IoU and Chamfer distance of network, observed and baseline completions on ``spec``
+    (views synthesized as the training data were); writes OUT/metrics.json, a per-object chart
+    and a PNG of partial input, completion and ground truth for several objects. With
+    ``record`` the figures (and a fast-subset figure for the tests) go into the model card."""
+    from scenegrasp.objects import object_names
+
+    model, card = network.load(model_name)
+    names = object_names(spec)
+    config = CompletionDataConfig(objects=names, views_per_object=views_per_object, grid=model.grid, seed=seed)
+    metrics, per_object, examples, summary = _score(model, config, out / "data", samples, workers)
+    for m in ("network", "observed", "baseline"):
+        metrics[m]["per_object"] = {n: per_object[n][m] for n in per_object}
+    metrics |= {"model": str(model_name), "objects": spec, "views_per_object": views_per_object, "samples": samples,
+                "seed": seed, "views": summary.get("pairs_written"), "datagen": summary}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    _plot_per_object(per_object, out / "per_object.png", f"completion '{model_name}' on {spec}")
+    _plot_examples(examples, out / "examples.png")
+    if record:
+        check_objects = ",".join(names[:CHECK["objects"]])
+        check = fast_check(model_name, check_objects, CHECK["seed"], CHECK["views_per_object"], samples)
+        card["test"] = {"objects": spec, "views_per_object": views_per_object, "seed": seed, "samples": samples,
+                        **{m: {key: round(metrics[m][key], 4) for key in ("iou", "chamfer_mm")} for m in ("network", "observed", "baseline")}}
+        card["check"] = {"objects": check_objects, "seed": CHECK["seed"], "views_per_object": CHECK["views_per_object"],
+                         "samples": samples, "network_iou": check["network"]["iou"],
+                         "network_chamfer_mm": check["network"]["chamfer_mm"]}
+        (network.WEIGHTS_DIR / f"{model_name}.json").write_text(json.dumps(card, indent=1))
+    return {m: {key: metrics[m][key] for key in ("iou", "chamfer_mm")} for m in ("network", "observed", "baseline")}
+
+
+def _plot_per_object(per_object: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(per_object)
+    fig, ax = plt.subplots(figsize=(max(6, 0.5 * len(names)), 4))
+    x = np.arange(len(names))
+    for k, m in enumerate(("network", "observed", "baseline")):
+        ax.bar(x + (k - 1) * 0.27, [per_object[n][m]["chamfer_mm"] for n in names], 0.27, label=m)
+    ax.set_xticks(x, [n[:18] for n in names], rotation=60, ha="right", fontsize=7)
+    ax.set_ylabel("Chamfer distance (mm), lower is better")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_examples(examples: list, path: Path) -> None:
+    """Partial input, completion and ground truth voxels side by side, one object per row."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not examples:
+        return
+    fig = plt.figure(figsize=(9, 3 * len(examples)))
+    for r, (name, observed, pred, target) in enumerate(examples):
+        for c, (grid, title) in enumerate(((observed, "partial input"), (pred, "completion"), (target, "ground truth"))):
+            ax = fig.add_subplot(len(examples), 3, 3 * r + c + 1, projection="3d")
+            i, j, k = np.nonzero(grid)
+            ax.scatter(i, k, -j, s=2, c=k, cmap="viridis", vmin=0, vmax=grid.shape[2])  # camera x, depth, up
+            ax.set_xlim(0, grid.shape[0])
+            ax.set_ylim(0, grid.shape[2])
+            ax.set_zlim(-grid.shape[1], 0)
+            ax.set_title(f"{name}: {title}", fontsize=8)
+            ax.set_axis_off()
+            ax.view_init(elev=20, azim=-60)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -1,0 +1,161 @@
+"""`scenegrasp datagen gqcnn`: labelled image grasps for the FC-GQ-CNN.
+
+For each object (train objects only, OBJECTS.md) in a stable pose at a random yaw on the table,
+a few cameras look at it: ``top`` views within TOP_TILT of straight down (Dex-Net's setting,
+the paper's network), or ``all`` views from anywhere on the upper hemisphere down to
+MIN_ELEVATION (below the 26.6 deg of the dodecahedron's side faces). Each view is ray cast
+(open3d) straight into a metric image (PIXEL_SIZE at the object's distance, so nothing is
+resampled) and gets the paper's noise (Gamma multiplicative + GP additive).
+
+Candidates approach along the optical axis: antipodal pairs of the mesh whose axis lies within
+AXIS_TILT of the image plane (the likely positives), plus random pixels of the object at random
+angles and depths (the likely negatives). Every candidate is snapped to the network's grid
+(angle to its bin's centre, centre to a crop centre) and then labelled on the snapped pose by
+the analytic robust quality (python-fcl hand collision with object and table, jaw closing,
+probability of force closure under pose and friction perturbations): positive when the quality
+is at least POSITIVE_QUALITY. Each view keeps all its positives and as many negatives (at
+least MIN_NEGATIVES), so the data are roughly balanced.
+
+Objects are cut into shards of SHARD_OBJECTS; shard k is seeded by (seed, k), so a rerun
+reproduces it; training/shards.py writes, resumes and distributes them (local processes or Ray).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scenegrasp.geometry import camera_on_sphere, make_pose, rotation_z
+from scenegrasp.grasping import analytic
+from scenegrasp.grasping.image_grasps import (CENTRE, CROP, angle_bins, bin_angles, crop_starts,
+                                               extract_crops, image_grasp_poses, metric_intrinsics, project_grasps)
+from scenegrasp.objects import load_any
+from scenegrasp.sim.camera import raycast_depth, table_triangles
+from scenegrasp.sim.sensor import paper_noise
+from scenegrasp.sim.world import random_stable_rotation, resting_height
+from scenegrasp.training import shards
+
+IMAGE = 160  # px square metric view (40 cm at the object)
+TOP_TILT = np.deg2rad(15.0)
+MIN_ELEVATION = np.deg2rad(20.0)
+DISTANCE = (0.45, 0.75)  # m, camera to object
+AXIS_TILT = np.deg2rad(20.0)
+POSITIVE_QUALITY = 0.5
+MIN_NEGATIVES = 8
+SHARD_OBJECTS = 8
+QUALITY_SAMPLES = 32
+RANDOM_DEPTH = (-0.01, 0.04)  # m, random candidates' TCP depth past the surface seen at their pixel
+ANTIPODAL_DEPTH = (-0.01, 0.02)  # m, antipodal candidates' TCP depth past the contact midpoint
+
+
+@dataclass(frozen=True)
+class DatagenConfig:
+    """What a dataset is made of; stored in manifest.json and checked when resuming."""
+
+    objects: list[str]
+    views: str = "top"  # top | all
+    views_per_object: int = 6
+    antipodal_points: int = 400
+    random_candidates: int = 100
+    seed: int = 0
+
+    @property
+    def n_shards(self) -> int:
+        return -(-len(self.objects) // SHARD_OBJECTS)
+
+
+def _camera_pose(target: np.ndarray, views: str, rng: np.random.Generator) -> np.ndarray:
+    low = np.pi / 2 - TOP_TILT if views == "top" else MIN_ELEVATION
+    elevation = rng.uniform(low, np.pi / 2 - 1e-3)
+    return camera_on_sphere(target, rng.uniform(*DISTANCE), elevation, rng.uniform(0, 2 * np.pi))
+
+
+def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipodal_points: int = 400,
+               random_candidates: int = 100) -> dict[str, np.ndarray]:
+    """Labelled candidates of one view of ``mesh`` (world frame, resting on z = 0).
+
+    Returns arrays over G candidates: crops (G, CROP, CROP) float16 (depth minus grasp depth, m),
+    quality (G,), bins (G,), depths (G,) m, plus ``positive`` (G,) bool; nothing balanced yet.
+    """
+    scene = analytic.SceneGeometry([mesh])
+    scene.raycaster.add_triangles(table_triangles())
+    distance = float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid))
+    intr = metric_intrinsics(distance, IMAGE, IMAGE)
+    clean, ids = raycast_depth(scene.raycaster, camera_pose, intr)
+    noisy = paper_noise(clean, rng)
+
+    centres, axes, _ = analytic.antipodal_pairs(mesh, scene, rng, antipodal_points)
+    in_image_plane = np.abs(axes @ camera_pose[:3, 2]) < np.sin(AXIS_TILT)
+    centres, axes = centres[in_image_plane], axes[in_image_plane]
+    frames = np.tile(np.eye(4), (len(centres), 1, 1))
+    frames[:, :3, 1], frames[:, :3, 3] = axes, centres
+    u1, v1, a1, d1 = project_grasps(frames, intr, camera_pose)
+    d1 = d1 + rng.uniform(*ANTIPODAL_DEPTH, len(d1))
+
+    obj_pixels = np.argwhere(ids == scene.geometry_ids[0])
+    pick = obj_pixels[rng.integers(len(obj_pixels), size=random_candidates)] if len(obj_pixels) else np.zeros((0, 2), int)
+    u2, v2 = pick[:, 1].astype(float), pick[:, 0].astype(float)
+    a2 = rng.uniform(-np.pi / 2, np.pi / 2, len(pick))
+    d2 = clean[pick[:, 0], pick[:, 1]] + rng.uniform(*RANDOM_DEPTH, len(pick))
+
+    u, v, angles, depths = (np.concatenate(p) for p in ((u1, u2), (v1, v2), (a1, a2), (d1, d2)))
+    bins = angle_bins(angles)
+    rows, cols = crop_starts(u, v)  # snap to the network's grid, then label the snapped grasp
+    inside = (rows >= 0) & (cols >= 0) & (rows + CROP <= IMAGE) & (cols + CROP <= IMAGE)
+    rows, cols, bins, depths = rows[inside], cols[inside], bins[inside], depths[inside]
+    poses = image_grasp_poses(cols + CENTRE, rows + CENTRE, bin_angles()[bins], depths, intr, camera_pose)
+    quality = np.zeros(len(poses))
+    free = analytic.collision_free(scene, poses)
+    quality[free] = analytic.robust_quality(scene, poses[free], rng, QUALITY_SAMPLES)
+    return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
+            "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
+            "positive": quality >= POSITIVE_QUALITY}
+
+
+def balance(view: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
+    """Indices to keep from one view: every positive and as many negatives (at least MIN_NEGATIVES)."""
+    pos, neg = np.flatnonzero(view["positive"]), np.flatnonzero(~view["positive"])
+    neg = rng.choice(neg, size=min(len(neg), max(len(pos), MIN_NEGATIVES)), replace=False)
+    return np.sort(np.concatenate([pos, neg]))
+
+
+def make_shard(config: DatagenConfig, shard: int) -> dict[str, np.ndarray]:
+    """Every kept, labelled grasp of the objects of shard ``shard``, deterministic for (seed, shard)."""
+    rng = np.random.default_rng([config.seed, shard])
+    names = config.objects[shard * SHARD_OBJECTS:(shard + 1) * SHARD_OBJECTS]
+    parts, candidates = [], 0
+    for k, name in enumerate(names):
+        obj = load_any(name)
+        if obj is None:
+            continue
+        rotation = random_stable_rotation(obj.mesh, rng)
+        for _ in range(config.views_per_object):
+            rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ rotation
+            mesh = obj.mesh.copy()
+            mesh.apply_transform(make_pose(rot, [0.0, 0.0, resting_height(obj, rot)]))
+            target = mesh.centroid + rng.uniform(-0.02, 0.02, 3)
+            view = label_view(mesh, _camera_pose(target, config.views, rng), rng,
+                              config.antipodal_points, config.random_candidates)
+            candidates += len(view["quality"])
+            keep = balance(view, rng)
+            parts.append({key: value[keep] for key, value in view.items()} | {"object": np.full(len(keep), k, np.int32)})
+    out = {key: np.concatenate([p[key] for p in parts]) if parts else np.zeros((0,)) for key in
+           ("crops", "quality", "bins", "depths", "positive", "object")}
+    if not parts:
+        out["crops"] = np.zeros((0, CROP, CROP), np.float16)
+    out["names"] = np.array(names)
+    out["candidates"] = np.array(candidates)
+    return out
+
+
+def generate(config: DatagenConfig, out: Path, workers: int = 2, ray_address: str | None = None) -> dict:
+    """Write every missing shard of ``config`` under ``out``; returns grasps written, seconds and grasps per second."""
+    return shards.run(make_shard, config, config.n_shards, out, f"datagen gqcnn ({config.views})", "quality",
+                      "grasps", workers, ray_address)
+
+
+def load_shards(folder: Path) -> dict[str, np.ndarray]:
+    """Every shard of a dataset folder concatenated; ``object`` becomes an index into ``names``."""
+    return shards.load(folder, ("crops", "quality", "bins", "depths", "positive", "object"), "datagen gqcnn")

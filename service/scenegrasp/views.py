@@ -1,0 +1,72 @@
+"""Views of the estimated scene: where the virtual cameras go and what they see.
+
+``stg``: one top view; ``sag``: the 6 faces of the upper half of a dodecahedron (the top view and
+5 views 26.57 deg above the table), all VIEW_DISTANCE from the objects' centre. Each view is ray
+cast (open3d; the estimated scene is static while its views are rendered, where open3d beats
+MuJoCo, see sim/camera.py) with metric intrinsics (grasping/image_grasps.PIXEL_SIZE at the
+viewing distance) over a square that holds every object plus half a crop, then gets the paper's
+noise (Gamma multiplicative, GP additive), seeded per request.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from scenegrasp.geometry import camera_on_sphere, dodecahedron_upper_half
+from scenegrasp.grasping.analytic import SceneGeometry
+from scenegrasp.grasping.image_grasps import CROP, PIXEL_SIZE, metric_intrinsics
+from scenegrasp.sim.camera import Intrinsics, raycast_depth, table_triangles
+from scenegrasp.sim.sensor import paper_noise
+
+VIEW_DISTANCE = 0.6  # m, virtual camera to the objects' centre
+VIEW_SETS = ("stg", "sag")
+MAX_VIEW_PX = 400
+
+
+@dataclass
+class View:
+    """A rendered view: depth (H, W) m with the paper's noise, mask (H, W) int (k + 1 = mesh k,
+    0 = table or nothing), intrinsics and camera-to-world pose (4, 4)."""
+
+    name: str
+    depth: np.ndarray
+    mask: np.ndarray
+    intrinsics: Intrinsics
+    camera_pose: np.ndarray
+
+
+def view_poses(view_set: str, target: np.ndarray, distance: float = VIEW_DISTANCE) -> list[tuple[str, np.ndarray]]:
+    """(name, camera-to-world pose) of each view of ``view_set`` (stg or sag) looking at ``target``."""
+    if view_set == "stg":
+        return [("top", camera_on_sphere(target, distance, np.pi / 2, 0.0))]
+    if view_set == "sag":
+        poses = dodecahedron_upper_half(target, distance)
+        return [("top", poses[0])] + [(f"side{k}", p) for k, p in enumerate(poses[1:])]
+    raise ValueError(f"unknown view set {view_set!r}: use one of {VIEW_SETS}")
+
+
+def render_views(meshes: list[trimesh.Trimesh], view_set: str, rng: np.random.Generator,
+                 table_z: float = 0.0) -> list[View]:
+    """Render every view of ``view_set`` of world-frame ``meshes`` on the table, with noise."""
+    scene = SceneGeometry(meshes, table_z)
+    table = table_triangles()
+    if table_z:
+        table = table.translate([0.0, 0.0, table_z])
+    scene.raycaster.add_triangles(table)
+    bounds = np.array([m.bounds for m in meshes])
+    lo, hi = bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)
+    target = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, table_z + (hi[2] - table_z) / 2])
+    radius = float(np.linalg.norm(hi - lo) / 2)
+    size = int(min(2 * (radius / PIXEL_SIZE + CROP / 2 + 4), MAX_VIEW_PX))
+    lookup = np.zeros(max(scene.geometry_ids) + 3, np.int32)  # geometry id + 1 -> mask value (id -1: nothing)
+    lookup[np.asarray(scene.geometry_ids) + 1] = np.arange(1, len(meshes) + 1)
+    views = []
+    for name, pose in view_poses(view_set, target):
+        intr = metric_intrinsics(VIEW_DISTANCE, size, size)
+        depth, ids = raycast_depth(scene.raycaster, pose, intr)
+        mask = lookup[np.clip(ids + 1, 0, len(lookup) - 1)]
+        views.append(View(name, paper_noise(depth, rng), mask, intr, pose))
+    return views

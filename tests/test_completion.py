@@ -1,0 +1,109 @@
+"""The shape-completion network: framing, data pairs, MC dropout, meshing, training, shipped weights."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from scenegrasp.completion import network
+from scenegrasp.completion.complete import occupancy_mesh
+from scenegrasp.completion.voxel import CENTRE_FRACTION, FILL, GRID, Framing, inside_convex_pieces
+from scenegrasp.geometry import camera_on_sphere
+from scenegrasp.objects import make_primitive
+from scenegrasp.training import completion_data, completion_train
+
+
+def test_framing_round_trips_points():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([-0.03, -0.05, 0.9], [0.04, 0.02, 0.95], (500, 3))
+    f = Framing.of_points(pts)
+    idx, inside = f.to_index(pts)
+    assert inside.all()
+    back = f.grid_to_camera(idx + 0.5)
+    assert np.max(np.abs(back - pts)) <= f.voxel / 2 + 1e-12  # a point comes back as its voxel centre
+    # the cloud's box centre sits at grid fraction (0.5, 0.5, 0.45) and its largest side spans FILL of the grid
+    centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
+    assert np.allclose((centre - f.origin) / (f.voxel * GRID), CENTRE_FRACTION)
+    assert np.isclose(np.ptp(pts, axis=0).max() / (f.voxel * GRID), FILL)
+    assert f.occupancy(pts).sum() == len({tuple(i) for i in idx})
+
+
+def test_inside_convex_pieces_handles_overlapping_unions():
+    a = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    b = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    b.apply_translation([0.02, 0, 0])  # overlaps a by half
+    pts = np.array([[0.0, 0, 0], [0.01, 0, 0], [0.035, 0, 0], [0.05, 0, 0], [0, 0.03, 0]])
+    assert inside_convex_pieces(pts, [a.vertices, b.vertices]).tolist() == [True, True, True, False, False]
+
+
+def test_pair_targets_cover_the_object_and_inputs_the_visible_side():
+    obj = make_primitive(3)
+    rng = np.random.default_rng(0)
+    view = completion_data.random_view(obj, rng)
+    assert len(view.points_cam) > completion_data.MIN_POINTS
+    f = Framing.of_points(view.points_cam)
+    target = completion_data.complete_occupancy(obj, view, f, rng)
+    observed = f.occupancy(view.points_cam)
+    assert target.sum() > observed.sum()  # the hidden part is there
+    assert (observed & target).sum() / observed.sum() > 0.6  # what is seen is mostly on the object
+    # hidden voxels lie mostly behind what was seen (larger camera z)
+    k_obs = np.nonzero(observed)[2].mean()
+    k_hidden = np.nonzero(target & ~observed)[2].mean()
+    assert k_hidden > k_obs
+
+
+def test_mc_dropout_samples_differ_while_their_mean_is_stable():
+    torch.manual_seed(0)
+    net = network.CompletionNet(width=0.5, fc=64)
+    x = (torch.rand(1, 1, GRID, GRID, GRID) > 0.9).float()
+    a, b = net.mc_samples(x, 16), net.mc_samples(x, 16)
+    assert a.shape == (16, GRID, GRID, GRID)
+    spread = (a[0] - a[1]).abs().mean()
+    assert spread > 1e-4  # dropout is active: samples differ
+    assert (a.mean(0) - b.mean(0)).abs().mean() < spread  # the mean of 16 varies less than one sample does
+    assert not net.training and all(not m.training for m in net.modules())  # left in eval mode
+    det1, det2 = net(x), net(x)
+    assert torch.equal(det1, det2)  # eval mode itself is deterministic
+
+
+def test_occupancy_mesh_is_a_closed_surface_in_the_world():
+    f = Framing(origin=np.array([-0.05, -0.05, 0.85]), voxel=0.1 / GRID)
+    centres = f.centres()
+    ball = (np.linalg.norm(centres - [0, 0, 0.9], axis=1) < 0.03).reshape((GRID,) * 3).astype(float)
+    cam = camera_on_sphere(np.zeros(3), 0.9, np.pi / 2, 0.0)
+    mesh = occupancy_mesh(ball, f, cam, table_z=-1.0)
+    assert mesh.is_watertight
+    radius = np.linalg.norm(mesh.vertices - mesh.vertices.mean(axis=0), axis=1)
+    assert abs(np.median(radius) - 0.03) < 0.005
+    assert np.allclose(mesh.vertices.mean(axis=0), [0, 0, 0], atol=0.004)  # 0.9 m in front of a camera 0.9 m above the origin
+    clipped = occupancy_mesh(ball, f, cam, table_z=0.0)
+    assert clipped.vertices[:, 2].min() >= 0.0
+
+
+def test_tiny_training_run_lowers_the_loss(tmp_path):
+    cfg = completion_data.CompletionDataConfig(objects=[f"primitive_{i:04d}" for i in range(4)], views_per_object=6)
+    completion_data.generate(cfg, tmp_path / "train", workers=1)
+    val = completion_data.CompletionDataConfig(objects=["primitive_0100"], views_per_object=3)
+    completion_data.generate(val, tmp_path / "val", workers=1)
+    config = completion_train.CompletionTrainConfig(data=str(tmp_path / "train"), val_data=str(tmp_path / "val"),
+                                                    epochs=6, width=0.5, fc=64, batch=4, lr=2e-3)
+    summary = completion_train.train(config, tmp_path / "w", "tiny", log_every=3)
+    card = json.loads((tmp_path / "w" / "tiny.json").read_text())
+    losses = card["history"]["train_loss"]
+    assert np.mean(losses[-2:]) < np.mean(losses[:2])
+    assert summary["train_pairs"] > 0 and (tmp_path / "w" / "tiny_loss.png").exists()
+
+
+def test_shipped_weights_reproduce_their_card():
+    path = network.WEIGHTS_DIR / "completion.json"
+    if not path.exists():
+        pytest.skip("completion model not shipped")
+    card = json.loads(path.read_text())
+    for key in ("config", "minutes", "validation", "test", "check"):
+        assert key in card, f"completion model card lacks {key!r}"
+    c = card["check"]
+    metrics = completion_train.fast_check("completion", c["objects"], c["seed"], c["views_per_object"], c["samples"])
+    assert abs(metrics["network"]["iou"] - c["network_iou"]) < 0.01
+    assert abs(metrics["network"]["chamfer_mm"] - c["network_chamfer_mm"]) < 0.2

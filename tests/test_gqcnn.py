@@ -1,0 +1,210 @@
+"""The grasp network: image-grasp geometry, data shards, labels, training, shipped weights, policy."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from scenegrasp.geometry import camera_on_sphere, is_rigid, make_pose
+from scenegrasp.grasping import analytic, fcgqcnn
+from scenegrasp.grasping.image_grasps import (CENTRE, CROP, N_ANGLES, PIXEL_SIZE, angle_bins, bin_angles,
+                                               extract_crops, image_grasp_poses, metric_intrinsics, project_grasps,
+                                               resample_to_metric)
+from scenegrasp.sim.camera import KINECT, raycast_depth, table_triangles
+from scenegrasp.training import gqcnn_data, gqcnn_train
+
+
+def test_angle_bins_round_trip_and_fold_by_half_turn():
+    a = bin_angles()
+    assert np.all(angle_bins(a) == np.arange(N_ANGLES))
+    assert np.all(angle_bins(a + np.pi) == np.arange(N_ANGLES))
+    assert np.all(angle_bins(a - np.pi) == np.arange(N_ANGLES))
+
+
+def test_image_grasp_pose_round_trip():
+    rng = np.random.default_rng(0)
+    pose = camera_on_sphere(np.zeros(3), 0.6, np.deg2rad(50), 0.3)
+    intr = metric_intrinsics(0.6, 160, 160)
+    u, v, a, d = rng.uniform(20, 140, 10), rng.uniform(20, 140, 10), rng.uniform(-1.5, 1.5, 10), rng.uniform(0.5, 0.7, 10)
+    poses = image_grasp_poses(u, v, a, d, intr, pose)
+    assert all(is_rigid(p) for p in poses)
+    assert np.allclose(poses[:, :3, 2], pose[:3, 2])  # approach = optical axis
+    u2, v2, a2, d2 = project_grasps(poses, intr, pose)
+    assert np.allclose(u2, u) and np.allclose(v2, v) and np.allclose(d2, d)
+    assert np.allclose(np.cos(2 * a2), np.cos(2 * a)) and np.allclose(np.sin(2 * a2), np.sin(2 * a))
+
+
+def test_resample_to_metric_keeps_geometry():
+    depth = np.full((480, 640), 0.9, np.float32)
+    image, intr = resample_to_metric(depth, KINECT, 0.9)
+    assert abs(intr.fx * PIXEL_SIZE - 0.9) < 1e-9
+    assert abs(image.shape[1] - 640 * 0.9 / PIXEL_SIZE / KINECT.fx) <= 1
+    # the optical axis stays at the same place in the image
+    assert abs((intr.cx + 0.5) / image.shape[1] - (KINECT.cx + 0.5) / 640) < 2e-3
+
+
+@pytest.mark.parametrize("k", range(8))
+def test_augmentation_remaps_the_angle_bin(k):
+    """A line drawn at bin b's angle, transformed by symmetry k, lies at the angle of the mapped bin."""
+    v, u = np.indices((CROP, CROP)) - CENTRE
+    for b in (0, 3, 9):
+        a = bin_angles()[b]
+        crop = (np.abs(-np.sin(a) * u + np.cos(a) * v) < 0.7).astype(np.float32)
+        out, bins = gqcnn_train.augment(torch.from_numpy(crop[None]), torch.tensor([b]), k)
+        rows, cols = np.nonzero(out[0].numpy() > 0.5)
+        evals, evecs = np.linalg.eigh(np.cov(np.stack([cols - CENTRE, rows - CENTRE])))
+        direction = evecs[:, -1]
+        expected = bin_angles()[int(bins[0])]
+        assert abs(direction @ [np.cos(expected), np.sin(expected)]) > 0.99
+
+
+def _box_on_table(size=(0.04, 0.06, 0.05)):
+    box = trimesh.creation.box(extents=size)
+    box.apply_translation([0, 0, size[2] / 2])
+    return box
+
+
+def test_labels_centred_antipodal_positive_colliding_negative():
+    """Top view of a 4 x 6 x 5 cm box: closing across its 4 cm side 2 cm below the top is a
+    robust grasp; with the TCP 4.5 cm below the top the fingertips hit the table; beside the box
+    the jaws close on nothing."""
+    box = _box_on_table()
+    cam = camera_on_sphere(np.array([0, 0, 0.05]), 0.5, np.pi / 2, 0.0)
+    intr = metric_intrinsics(0.5, 160, 160)
+    scene = analytic.SceneGeometry([box])
+    top_centre, beside = make_pose(np.eye(3), [0, 0, 0.05]), make_pose(np.eye(3), [0, 0.09, 0.05])
+    u, v, x_angle, d_top = project_grasps(np.array([top_centre, beside]), intr, cam)  # angle of world x in the image
+    good = image_grasp_poses(u[:1], v[:1], x_angle[:1], d_top[:1] + 0.02, intr, cam)
+    deep = image_grasp_poses(u[:1], v[:1], x_angle[:1], d_top[:1] + 0.045, intr, cam)
+    miss = image_grasp_poses(u[1:], v[1:], x_angle[1:], d_top[1:] + 0.02, intr, cam)
+    rng = np.random.default_rng(0)
+    assert analytic.collision_free(scene, good)[0]
+    assert analytic.robust_quality(scene, good, rng, 32)[0] >= gqcnn_data.POSITIVE_QUALITY
+    assert not analytic.collision_free(scene, deep)[0]
+    assert analytic.collision_free(scene, miss)[0] and analytic.robust_quality(scene, miss, rng, 32)[0] == 0.0
+
+
+def _config(names, **kw):
+    return gqcnn_data.DatagenConfig(objects=names, views_per_object=2, antipodal_points=150, random_candidates=40, **kw)
+
+
+def test_shard_format_and_determinism():
+    config = _config(["primitive_0001", "primitive_0002"])
+    shard = gqcnn_data.make_shard(config, 0)
+    n = len(shard["quality"])
+    assert n > 0
+    assert shard["crops"].shape == (n, CROP, CROP) and shard["crops"].dtype == np.float16
+    assert shard["bins"].dtype == np.uint8 and shard["bins"].max() < N_ANGLES
+    assert shard["positive"].dtype == bool and np.all(shard["positive"] == (shard["quality"] >= gqcnn_data.POSITIVE_QUALITY))
+    assert set(np.unique(shard["object"])) <= {0, 1}
+    assert list(shard["names"]) == ["primitive_0001", "primitive_0002"]
+    # balanced per view: never more negatives than max(positives, MIN_NEGATIVES) per view
+    assert (~shard["positive"]).sum() <= max(shard["positive"].sum(), gqcnn_data.MIN_NEGATIVES) * 4
+    again = gqcnn_data.make_shard(config, 0)
+    assert np.array_equal(again["crops"], shard["crops"]) and np.array_equal(again["quality"], shard["quality"])
+
+
+def test_generate_resumes_and_refuses_another_config(tmp_path):
+    names = [f"primitive_{i:04d}" for i in range(gqcnn_data.SHARD_OBJECTS + 1)]  # two shards
+    config = _config(names)
+    first = gqcnn_data.generate(config, tmp_path, workers=1)
+    assert first["shards_written"] == 2
+    (tmp_path / "shard_00001.npz").unlink()
+    second = gqcnn_data.generate(config, tmp_path, workers=1)
+    assert second["shards_written"] == 1
+    data = gqcnn_data.load_shards(tmp_path)
+    assert len(data["names"]) == len(names) and data["object"].max() < len(names)
+    with pytest.raises(ValueError, match="another configuration"):
+        gqcnn_data.generate(_config(names, seed=5), tmp_path, workers=1)
+
+
+def test_ray_path_matches_local(tmp_path):
+    ray = pytest.importorskip("ray")
+    config = _config(["primitive_0003"])
+    try:
+        gqcnn_data.generate(config, tmp_path / "ray", workers=1, ray_address="local")
+    finally:
+        ray.shutdown()
+    gqcnn_data.generate(config, tmp_path / "local", workers=1)
+    a, b = (gqcnn_data.load_shards(tmp_path / d) for d in ("ray", "local"))
+    assert np.array_equal(a["crops"], b["crops"]) and np.array_equal(a["bins"], b["bins"])
+
+
+def test_tiny_training_run_lowers_the_loss(tmp_path):
+    names = [f"primitive_{i:04d}" for i in range(10)]
+    gqcnn_data.generate(_config(names), tmp_path / "data", workers=1)
+    config = gqcnn_train.TrainConfig(data=str(tmp_path / "data"), epochs=12, width=0.5, batch=32, lr=3e-3, max_minutes=2)
+    summary = gqcnn_train.train(config, tmp_path / "w", "tiny", log_every=10)
+    card = json.loads((tmp_path / "w" / "gqcnn_tiny.json").read_text())
+    losses = card["history"]["train_loss"]
+    assert np.mean(losses[-3:]) < np.mean(losses[:3])
+    assert (tmp_path / "w" / "gqcnn_tiny_loss.png").stat().st_size > 1000
+    assert summary["train_grasps"] > 0
+    model, card = fcgqcnn.load(tmp_path / "w" / "gqcnn_tiny.pt")
+    assert model.width == 0.5
+
+
+def test_fully_convolutional_equals_crop_by_crop():
+    """Dense evaluation of a view gives, at output cell (i, j), the crop starting at (STRIDE i, STRIDE j)."""
+    torch.manual_seed(0)
+    net = fcgqcnn.FCGQCNN(0.5).eval()
+    image = torch.rand(1, 1, CROP + 12, CROP + 8) * 0.05
+    dense = net(image)[0]
+    for i, j in ((0, 0), (2, 1), (3, 2)):
+        crop = image[0, 0, 4 * i:4 * i + CROP, 4 * j:4 * j + CROP]
+        assert torch.allclose(net.crop_logits(crop[None])[0], dense[:, i, j], atol=1e-5)
+
+
+def test_crops_subtract_the_grasp_depth():
+    image = np.arange(100 * 100, dtype=np.float32).reshape(100, 100) * 1e-4
+    crops = extract_crops(image, np.array([10]), np.array([20]), np.array([0.5]))
+    assert np.allclose(crops[0], image[10:10 + CROP, 20:20 + CROP] - 0.5)
+
+
+def test_raycast_depth_sees_the_box_top():
+    box = _box_on_table()
+    scene = analytic.SceneGeometry([box])
+    cam = camera_on_sphere(np.array([0, 0, 0.05]), 0.5, np.pi / 2, 0.0)
+    intr = metric_intrinsics(0.5, 64, 64)
+    depth, ids = raycast_depth(scene.raycaster, cam, intr)
+    assert abs(depth[32, 32] - 0.5) < 1e-4 and ids[32, 32] == scene.geometry_ids[0]
+    assert depth[0, 0] == 0 and ids[0, 0] == -1
+
+
+@pytest.mark.parametrize("name", ["top", "all"])
+def test_shipped_weights_reproduce_their_card(name):
+    """The card's fast-subset figure (YCB test objects, labelled analytically) comes out again."""
+    card_path = fcgqcnn.WEIGHTS_DIR / f"gqcnn_{name}.json"
+    if not card_path.exists():
+        pytest.skip(f"model {name!r} not shipped")
+    card = json.loads(card_path.read_text())
+    for key in ("config", "minutes", "validation", "test", "check"):
+        assert key in card, f"model card {card_path.name} lacks {key!r}"
+    c = card["check"]
+    metrics = gqcnn_train.fast_check(name, c["objects"], c["views"], c["seed"], c["views_per_object"])
+    assert metrics["n"] == c["n"]
+    assert abs(metrics["balanced_accuracy"] - c["balanced_accuracy"]) < 0.01
+    assert abs(metrics["ap"] - c["ap"]) < 0.01
+
+
+def test_policy_plans_grasps_on_a_box_seen_at_45_degrees():
+    if not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+        pytest.skip("model 'top' not shipped")
+    from scenegrasp.grasping.policy import GraspPolicy
+
+    box = _box_on_table()
+    scene = analytic.SceneGeometry([box])
+    scene.raycaster.add_triangles(table_triangles())
+    cam = camera_on_sphere(np.array([0, 0, 0.03]), 0.9, np.deg2rad(45), 0.0)
+    depth, ids = raycast_depth(scene.raycaster, cam, KINECT)
+    mask = (ids == scene.geometry_ids[0]).astype(np.int32)
+    result = GraspPolicy("top").plan(depth, KINECT, cam, mask, top_k=5)
+    assert 0 < len(result.grasps) <= 5
+    assert set(result.timings_ms) == {"resample", "network", "select"}
+    qualities = [g.quality for g in result.grasps]
+    assert qualities == sorted(qualities, reverse=True)
+    for g in result.grasps:
+        assert is_rigid(g.pose) and np.allclose(g.pose[:3, 2], cam[:3, 2], atol=1e-6)
+        assert np.linalg.norm(g.pose[:2, 3]) < 0.06 and 0 < g.width <= 0.08 and g.object_id == 1
