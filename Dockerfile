@@ -1,12 +1,15 @@
 # CPU image of scenegrasp, built from the same set-up script that CI runs.
 #   docker build -t scenegrasp .                      (CPU, torch 2.13.0 CPU wheel)
-#   docker build --build-arg TORCH_VERSION=2.13.0+cu128 -t scenegrasp:cuda .   (CUDA variant, needs a CUDA wheel index)
+#   docker build --build-arg TORCH_INDEX_URL=https://download.pytorch.org/whl/cu128 -t scenegrasp:cuda .
+#       (CUDA variant: the CUDA wheel of the same torch, which brings its CUDA runtime; run with
+#        `docker run --gpus all`, and `serve --device auto` picks the GPU)
 FROM python:3.11-slim-bookworm
 ARG TORCH_VERSION=2.13.0
-ENV TORCH_VERSION=${TORCH_VERSION} MUJOCO_GL=egl DEBIAN_FRONTEND=noninteractive
+ARG TORCH_INDEX_URL=
+ENV TORCH_VERSION=${TORCH_VERSION} TORCH_INDEX_URL=${TORCH_INDEX_URL} MUJOCO_GL=egl DEBIAN_FRONTEND=noninteractive
 WORKDIR /opt/scenegrasp
 COPY . .
 RUN bash scripts/setup.sh
 EXPOSE 8000 50051
 ENTRYPOINT [".venv/bin/scenegrasp"]
-CMD ["bench", "single", "--planner", "oracle,naive", "--objects", "ycb:004_sugar_box,013_apple", "--angles", "45,90", "--orientations", "2", "--out", "/tmp/bench"]
+CMD ["serve", "--http-port", "8000", "--grpc-port", "50051", "--device", "auto"]

@@ -1,8 +1,9 @@
-"""Robot-side client of scenegrasp.
+"""Robot-side client of scenegrasp: the planner client (HTTP or gRPC), the MotionAdapter
+interface and execute_grasp. Installable alone: numpy, requests, grpcio, protobuf."""
 
-The planner client, the MotionAdapter interface and execute_grasp arrive with the service
-(issue "The scene-completion grasp planner, as a service"); this package is only a placeholder
-so that the robot side installs alone from day one.
-"""
+from scenegrasp_client.motion import ExecutionResult, MotionAdapter, execute_first_feasible, execute_grasp
+from scenegrasp_client.planner import PlanAnswer, PlannedGrasp, PlannerClient, PlannerError
 
+__all__ = ["PlannerClient", "PlannerError", "PlanAnswer", "PlannedGrasp", "MotionAdapter", "ExecutionResult",
+           "execute_grasp", "execute_first_feasible"]
 __version__ = "0.1.0"

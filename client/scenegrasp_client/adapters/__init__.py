@@ -1,0 +1,1 @@
+"""Motion adapters: ``franky`` for a real Franka Panda."""

@@ -1,0 +1,116 @@
+"""Calling the scenegrasp service from a robot controller process: HTTP or gRPC, same answer.
+
+    client = PlannerClient("http://planner:8000")          # or PlannerClient("grpc://planner:50051")
+    grasps = client.plan(depth, K, camera_pose, method="stg")
+    grasps[0].pose  # (4, 4) TCP-to-world, z approach, y closing axis
+
+Depth: (H, W) float32 metres (0 or NaN = no reading). K: (3, 3). camera_pose: (4, 4)
+camera-to-world, OpenCV camera frame. Errors from the service raise ``PlannerError`` with the
+field it named.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class PlannedGrasp:
+    """pose (4, 4) TCP-to-world; width (m) jaw opening before closing; quality in [0, 1]."""
+
+    pose: np.ndarray
+    width: float
+    quality: float
+    object_id: int
+    view: str
+
+
+@dataclass
+class PlanAnswer:
+    grasps: list[PlannedGrasp]
+    objects: list[dict]
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    model: dict[str, str] = field(default_factory=dict)
+    request_id: str = ""
+
+
+class PlannerError(RuntimeError):
+    def __init__(self, status: str, field: str, message: str):
+        super().__init__(f"{status}: {field + ': ' if field else ''}{message}")
+        self.status, self.field, self.message = status, field, message
+
+
+def _grasps(items) -> list[PlannedGrasp]:
+    return [PlannedGrasp(np.asarray(g["matrix"], float).reshape(4, 4), float(g["width"]), float(g["quality"]),
+                         int(g["object_id"]), str(g["view"])) for g in items]
+
+
+class PlannerClient:
+    """A client of one service; ``url`` is http://host:port or grpc://host:port."""
+
+    def __init__(self, url: str, timeout_s: float = 60.0):
+        self.url, self.timeout_s = url.rstrip("/"), timeout_s
+        self._stub = None
+        if url.startswith("grpc://"):
+            import grpc
+
+            from scenegrasp_client._proto import planner_pb2_grpc
+
+            self._channel = grpc.insecure_channel(url[len("grpc://"):], options=[("grpc.max_send_message_length", 80 * 2**20)])
+            self._stub = planner_pb2_grpc.GraspPlannerStub(self._channel)
+        elif not url.startswith(("http://", "https://")):
+            raise ValueError(f"url {url!r}: use http://HOST:PORT or grpc://HOST:PORT")
+
+    def plan(self, depth: np.ndarray, K: np.ndarray, camera_pose: np.ndarray, method: str = "stg",
+             max_grasps: int = 10, seed: int = 0, sag_model: str = "all") -> PlanAnswer:
+        depth = np.ascontiguousarray(depth, dtype=np.float32)
+        K, camera_pose = np.asarray(K, float), np.asarray(camera_pose, float)
+        if self._stub is not None:
+            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_model)
+        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_model)
+
+    def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_model) -> PlanAnswer:
+        import requests
+
+        buf = io.BytesIO()
+        np.save(buf, depth)
+        body = {"intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
+                "camera_pose": camera_pose.tolist(), "method": method, "max_grasps": max_grasps,
+                "options": {"seed": seed, "sag_model": sag_model, "timeout_s": self.timeout_s}}
+        r = requests.post(f"{self.url}/v1/plan", files={"depth": ("depth.npy", buf.getvalue(), "application/octet-stream")},
+                          data={"request": json.dumps(body)}, timeout=self.timeout_s + 5)
+        if r.status_code != 200:
+            try:
+                err = r.json()["error"]
+            except Exception:
+                err = {"field": "", "message": r.text[:200]}
+            raise PlannerError(str(r.status_code), err.get("field", ""), err.get("message", ""))
+        a = r.json()
+        return PlanAnswer(_grasps(a["grasps"]), a["objects"], a["timings_ms"], a["model"], a.get("request_id", ""))
+
+    def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_model) -> PlanAnswer:
+        import grpc
+
+        from scenegrasp_client._proto import planner_pb2
+
+        request = planner_pb2.PlanRequest(
+            depth=planner_pb2.DepthImage(width=depth.shape[1], height=depth.shape[0], encoding="float32",
+                                         data=depth.astype("<f4").tobytes()),
+            intrinsics=planner_pb2.Intrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2]),
+            camera_pose=camera_pose.ravel().tolist(), method=method, max_grasps=max_grasps, seed=seed, sag_model=sag_model)
+        try:
+            a = self._stub.Plan(request, timeout=self.timeout_s)
+        except grpc.RpcError as exc:
+            raise PlannerError(exc.code().name, "", exc.details()) from None
+        grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width, g.quality, g.object_id, g.view) for g in a.grasps]
+        objects = [{"id": o.id, "points": o.points, "centroid": list(o.centroid), "bounds": [list(o.bounds_min), list(o.bounds_max)]}
+                   for o in a.objects]
+        return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id)
+
+    def close(self) -> None:
+        if self._stub is not None:
+            self._channel.close()

@@ -1,0 +1,132 @@
+"""What both front doors share: the warm pipeline, one inference worker, readiness and metrics.
+
+The pipeline runs on one worker thread: torch and the grasp ranking's pybullet client are not
+meant to be driven from several threads at once, and two CPU-bound plans in parallel on two
+cores only slow each other down. Requests queue for it; neither the asyncio event loop nor the
+gRPC threads ever run a plan themselves. Each answer depends only on its request (the request's
+seed seeds the views' noise and torch's Monte-Carlo dropout), so concurrent requests get the
+answers sequential ones would.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+import uuid
+from concurrent.futures import Future, ThreadPoolExecutor
+
+import numpy as np
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+
+from scenegrasp.api.schemas import PlanRequestModel, RequestError, make_frame
+
+log = logging.getLogger("scenegrasp.service")
+
+
+class JsonFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        entry = {"time": round(record.created, 3), "level": record.levelname, "logger": record.name, "message": record.getMessage()}
+        entry.update(getattr(record, "fields", {}))
+        return json.dumps(entry)
+
+
+def resolve_device(device: str) -> str:
+    import torch
+
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available")
+    return device
+
+
+class PlannerService:
+    def __init__(self, device: str = "auto", load: bool = True, **pipeline_kwargs):
+        self.device = resolve_device(device)
+        self.pipeline = None
+        self.ready = threading.Event()
+        self.load_error: str | None = None
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="planner")
+        self.registry = CollectorRegistry()
+        self.requests = Counter("scenegrasp_requests_total", "Plan requests", ["transport", "method", "status"], registry=self.registry)
+        self.latency = Histogram("scenegrasp_request_seconds", "Plan request latency", ["transport", "method"],
+                                 buckets=(0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1, 2, 5, 10, 30), registry=self.registry)
+        self.stage = Histogram("scenegrasp_stage_seconds", "Pipeline stage latency", ["stage"],
+                               buckets=(0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5, 1, 5), registry=self.registry)
+        self.queue = Gauge("scenegrasp_queue_depth", "Plans waiting for or running on the worker", registry=self.registry)
+        if load:
+            self._worker.submit(self._load, pipeline_kwargs)
+
+    def _load(self, kwargs: dict) -> None:
+        try:
+            from scenegrasp.pipeline import GraspPipeline
+
+            t0 = time.perf_counter()
+            self.pipeline = GraspPipeline(self.device, **kwargs)
+            self.pipeline.plan(warmup_frame(), "sag" if self.pipeline.completer is not None else "baseline", max_grasps=1)
+            self.ready.set()
+            log.info("models loaded and warm", extra={"fields": {"device": self.device, "seconds": round(time.perf_counter() - t0, 2),
+                                                                  "model": self.pipeline.model}})
+        except Exception as exc:  # the service stays up, not ready, and says why
+            self.load_error = f"{type(exc).__name__}: {exc}"
+            log.exception("model loading failed")
+
+    def submit(self, depth: np.ndarray, request: PlanRequestModel, transport: str, request_id: str | None = None) -> tuple[str, Future]:
+        """Validate what needs both parts, then queue the plan; returns (request id, future of the answer dict)."""
+        request_id = request_id or uuid.uuid4().hex[:16]
+        frame = make_frame(depth, request)
+        if not self.ready.is_set():
+            raise RuntimeError(f"not ready: {self.load_error or 'models are loading'}")
+        self.queue.inc()
+        return request_id, self._worker.submit(self._plan, frame, request, transport, request_id)
+
+    def _plan(self, frame, request: PlanRequestModel, transport: str, request_id: str) -> dict:
+        import torch
+
+        t0 = time.perf_counter()
+        try:
+            torch.manual_seed(request.options.seed)
+            result = self.pipeline.plan(frame, request.method, request.max_grasps, request.options.seed,
+                                        request.options.sag_model)
+        finally:
+            self.queue.dec()
+        seconds = time.perf_counter() - t0
+        for stage, ms in result.timings_ms.items():
+            if stage != "total":
+                self.stage.labels(stage).observe(ms / 1000)
+        answer = result.to_dict() | {"request_id": request_id}
+        log.info("plan", extra={"fields": {"request_id": request_id, "transport": transport, "method": request.method,
+                                           "grasps": len(result.grasps), "objects": len(result.objects),
+                                           "seconds": round(seconds, 3)}})
+        return answer
+
+    def observe(self, transport: str, method: str, status: str, seconds: float) -> None:
+        self.requests.labels(transport, method, status).inc()
+        self.latency.labels(transport, method).observe(seconds)
+
+    def close(self) -> None:
+        self._worker.shutdown(wait=False, cancel_futures=True)
+        if self.pipeline is not None and self.pipeline.reach is not None:
+            self.pipeline.reach.close()
+
+
+def warmup_frame():
+    """A Kinect-like frame of a 5 cm box on the table seen at 45 deg (ray cast; no MuJoCo needed)."""
+    import trimesh
+
+    from scenegrasp.frame import Frame
+    from scenegrasp.grasping.analytic import SceneGeometry
+    from scenegrasp.sim.camera import KINECT, raycast_depth, real_camera_pose, table_triangles
+
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
+    box.apply_translation([0, 0, 0.025])
+    scene = SceneGeometry([box])
+    scene.raycaster.add_triangles(table_triangles())
+    pose = real_camera_pose(45)
+    depth, _ = raycast_depth(scene.raycaster, pose, KINECT)
+    return Frame(depth=depth, K=KINECT.K, camera_pose=pose)
+
+
+__all__ = ["PlannerService", "RequestError", "JsonFormatter", "warmup_frame"]

@@ -1,0 +1,107 @@
+"""Pipeline stages that need no trained weights: views, reach, ranking, request validation."""
+
+import io
+
+import numpy as np
+import pytest
+import trimesh
+
+from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make_frame, parse_request_json
+from scenegrasp.geometry import is_rigid
+from scenegrasp.grasping.grasp import Grasp, grasp_frames, top_down_pose
+from scenegrasp.grasping.ranking import PandaReach, rank
+from scenegrasp.views import render_views, view_poses
+
+
+def _box(x=0.0, size=0.05):
+    box = trimesh.creation.box(extents=(size, size, size))
+    box.apply_translation([x, 0, size / 2])
+    return box
+
+
+def test_view_sets_are_the_papers():
+    target = np.zeros(3)
+    stg, sag = view_poses("stg", target), view_poses("sag", target)
+    assert [n for n, _ in stg] == ["top"] and len(sag) == 6
+    for _, pose in sag:
+        assert is_rigid(pose)
+        assert np.isclose(np.linalg.norm(pose[:3, 3] - target), 0.6)
+    side_elevations = [np.degrees(np.arcsin(p[2, 3] / 0.6)) for _, p in sag[1:]]
+    assert np.allclose(side_elevations, 90 - np.degrees(np.arctan(2.0)))
+    with pytest.raises(ValueError, match="unknown view set"):
+        view_poses("all", target)
+
+
+def test_rendered_views_see_each_mesh_under_its_own_mask():
+    views = render_views([_box(-0.06), _box(0.06)], "sag", np.random.default_rng(0))
+    assert len(views) == 6
+    for v in views:
+        assert v.depth.shape == v.mask.shape and v.depth.dtype == np.float32
+        assert set(np.unique(v.mask)) == {0, 1, 2}
+        # the noise is the paper's: small, and only where there is a reading
+        assert np.all(v.depth[v.mask > 0] > 0.3) and np.all(v.depth[v.mask > 0] < 0.9)
+
+
+@pytest.fixture(scope="module")
+def reach():
+    r = PandaReach()
+    yield r
+    r.close()
+
+
+def test_panda_reach_inside_and_outside_its_workspace(reach):
+    centre = top_down_pose(np.array([0.0, 0.0, 0.05]), np.array([1.0, 0.0]))
+    far = top_down_pose(np.array([0.0, 1.2, 0.05]), np.array([1.0, 0.0]))
+    assert reach.reachable(np.array([centre, far])).tolist() == [True, False]
+    q, used = reach.joint_solution(centre)
+    assert np.all(q >= reach.lower) and np.all(q <= reach.upper)
+    # a grasp and its half-turned twin are the same grasp for the parallel jaw
+    assert np.allclose(used[:3, 3], centre[:3, 3]) and np.allclose(used[:3, 2], centre[:3, 2])
+    # 30 deg above the table, pointing away from the robot (the baseline's grasps from a 30 deg camera)
+    low = grasp_frames(np.array([[0, 0, 0.05]]), np.array([[1.0, 0, 0]]), np.array([[0, 0.87, -0.5]]))[0]
+    assert reach.reachable(low[None])[0]
+
+
+def test_rank_drops_colliding_and_unreachable_grasps(reach):
+    from scenegrasp.grasping.analytic import SceneGeometry
+
+    scene = SceneGeometry([_box()])
+    good = Grasp(top_down_pose(np.array([0, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.5)
+    inside = Grasp(top_down_pose(np.array([0.02, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.9)  # a finger inside the box
+    far = Grasp(top_down_pose(np.array([0, 1.2, 0.035]), np.array([1.0, 0])), 0.06, 0.8)
+    out = rank([good, inside, far], scene, reach, max_grasps=5)
+    assert out == [good]
+    assert rank([good, far], None, None, 1) == [far]  # nothing checked: best quality first
+
+
+def _npy(a) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
+def test_request_validation_names_fields():
+    ok = '{"intrinsics": {"fx": 500, "fy": 500, "cx": 32, "cy": 24}, "camera_pose": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}'
+    model = parse_request_json(ok)
+    assert model.method == "stg" and model.max_grasps == 10 and model.options.seed == 0
+    with pytest.raises(RequestError) as err:
+        parse_request_json(ok.replace('"fx": 500', '"fx": "x"'))
+    assert err.value.field == "request.intrinsics.fx"
+    with pytest.raises(RequestError) as err:
+        parse_request_json(ok[:-1] + ', "method": "x"}')
+    assert err.value.field == "request.method"
+    with pytest.raises(RequestError) as err:
+        parse_request_json(ok.replace("[0,0,0,1]]", "[0,0,0,2]]"))
+    assert err.value.field == "request.camera_pose"
+    depth = np.full((48, 64), 0.8, np.float32)
+    depth[0, 0] = np.nan
+    assert decode_depth(_npy(depth))[0, 0] == 0.0
+    for bad in (depth.astype(np.float64), depth[None], np.zeros_like(depth), -depth):
+        with pytest.raises(RequestError) as err:
+            decode_depth(_npy(bad))
+        assert err.value.field == "depth"
+    frame = make_frame(check_depth(np.full((48, 64), 0.8, np.float32)), model)
+    assert frame.intrinsics.width == 64
+    with pytest.raises(RequestError) as err:
+        make_frame(check_depth(np.full((48, 64), 0.8, np.float32)), parse_request_json(ok.replace('"cx": 32', '"cx": 99')))
+    assert err.value.field == "request.intrinsics.cx"

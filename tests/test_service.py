@@ -1,0 +1,248 @@
+"""The service end to end: a real `scenegrasp serve` on loopback, over HTTP and gRPC."""
+
+import io
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import grpc
+import numpy as np
+import pytest
+import requests
+
+from scenegrasp.completion import network
+from scenegrasp.geometry import is_rigid
+from scenegrasp.grasping import fcgqcnn
+
+pytestmark = pytest.mark.skipif(not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists()
+                                or not (network.WEIGHTS_DIR / "completion.pt").exists(), reason="weights not shipped")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    http_port, grpc_port = _free_port(), _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1", "--http-port", str(http_port),
+                             "--grpc-port", str(grpc_port), "--device", "cpu"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
+    url = f"http://127.0.0.1:{http_port}"
+    try:
+        deadline = time.time() + 180
+        while time.time() < deadline:
+            assert proc.poll() is None, proc.stdout.read().decode()[-3000:]
+            try:
+                if requests.get(f"{url}/readyz", timeout=1).status_code == 200:
+                    break
+            except requests.ConnectionError:
+                pass
+            time.sleep(0.5)
+        else:
+            pytest.fail("the server did not become ready in 180 s")
+        yield {"url": url, "grpc": f"127.0.0.1:{grpc_port}", "proc": proc}
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+@pytest.fixture(scope="module")
+def frame():
+    from scenegrasp.objects import load_objects
+    from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+    from scenegrasp.sim.scenes import capture, single_object_scene
+
+    world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
+    with DepthRenderer(world) as renderer:
+        return capture(world, renderer, real_camera_pose(45), KINECT, np.random.default_rng(0))
+
+
+def _npy(array) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()
+
+
+def _body(frame, **overrides) -> dict:
+    K = frame.K
+    body = {"intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
+            "camera_pose": frame.camera_pose.tolist(), "method": "stg", "max_grasps": 5, "options": {"seed": 0}}
+    body.update(overrides)
+    return body
+
+
+def _post(server, depth_bytes: bytes, body: dict):
+    return requests.post(f"{server['url']}/v1/plan", files={"depth": ("d.npy", depth_bytes)},
+                         data={"request": json.dumps(body)}, timeout=120)
+
+
+def test_health_metrics_and_docs(server):
+    assert requests.get(f"{server['url']}/healthz").json() == {"status": "ok"}
+    assert requests.get(f"{server['url']}/readyz").json()["ready"] is True
+    assert requests.get(f"{server['url']}/docs").status_code == 200
+    assert "/v1/plan" in requests.get(f"{server['url']}/openapi.json").json()["paths"]
+
+
+@pytest.mark.parametrize("method", ["baseline", "stg", "sag"])
+def test_http_plan_answers_the_wire_contract(server, frame, method):
+    r = _post(server, _npy(frame.depth), _body(frame, method=method))
+    assert r.status_code == 200, r.text
+    a = r.json()
+    assert set(a) >= {"grasps", "objects", "timings_ms", "model", "request_id"}
+    assert len(a["objects"]) >= 1 and 1 <= len(a["grasps"]) <= 5
+    for g in a["grasps"]:
+        m = np.array(g["matrix"])
+        assert is_rigid(m) and np.allclose(m[:3, 3], g["position"])
+        assert abs(np.linalg.norm(g["quaternion_xyzw"]) - 1) < 1e-6 and 0 < g["width"] <= 0.08 and 0 <= g["quality"] <= 1
+        assert np.linalg.norm(m[:2, 3]) < 0.15  # on the brick, near the workspace centre
+    assert [g["quality"] for g in a["grasps"]] == sorted((g["quality"] for g in a["grasps"]), reverse=True)
+    stages = {"filter", "segment", "grasp", "rank", "total"} | ({"complete", "render"} if method != "baseline" else set())
+    assert stages <= set(a["timings_ms"])
+    if method == "sag":
+        assert {g["view"] for g in a["grasps"]} <= {"top", "side0", "side1", "side2", "side3", "side4"}
+
+
+def test_png_millimetres_give_the_same_answer(server, frame):
+    from PIL import Image
+
+    mm = np.round(frame.depth * 1000).astype(np.uint16)
+    buf = io.BytesIO()
+    Image.fromarray(mm).save(buf, format="PNG")
+    a = _post(server, buf.getvalue(), _body(frame, method="baseline")).json()
+    b = _post(server, _npy(mm.astype(np.float32) / 1000), _body(frame, method="baseline")).json()
+    assert [g["position"] for g in a["grasps"]] == [g["position"] for g in b["grasps"]]
+
+
+def _grpc_request(frame, **kw):
+    from scenegrasp_client._proto import planner_pb2
+
+    depth = kw.pop("depth", frame.depth)
+    K = frame.K
+    fields = dict(depth=planner_pb2.DepthImage(width=depth.shape[1], height=depth.shape[0], encoding="float32",
+                                               data=depth.astype("<f4").tobytes()),
+                  intrinsics=planner_pb2.Intrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2]),
+                  camera_pose=frame.camera_pose.ravel().tolist(), method="stg", max_grasps=5, seed=0)
+    fields.update(kw)
+    return planner_pb2.PlanRequest(**fields)
+
+
+def test_grpc_plan_health_and_reflection_agree_with_http(server, frame):
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+    from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
+
+    from scenegrasp_client._proto import planner_pb2_grpc
+
+    with grpc.insecure_channel(server["grpc"]) as channel:
+        health = health_pb2_grpc.HealthStub(channel).Check(health_pb2.HealthCheckRequest(service="scenegrasp.v1.GraspPlanner"))
+        assert health.status == health_pb2.HealthCheckResponse.SERVING
+        listing = next(reflection_pb2_grpc.ServerReflectionStub(channel).ServerReflectionInfo(
+            iter([reflection_pb2.ServerReflectionRequest(list_services="")])))
+        assert "scenegrasp.v1.GraspPlanner" in {s.name for s in listing.list_services_response.service}
+        answer = planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=120)
+    http = _post(server, _npy(frame.depth), _body(frame)).json()
+    assert len(answer.grasps) == len(http["grasps"]) > 0
+    for g, h in zip(answer.grasps, http["grasps"]):
+        assert np.allclose(g.position, h["position"]) and np.isclose(g.quality, h["quality"])
+    assert "complete" in answer.timings_ms and answer.model["completion"] == "completion"
+
+
+BAD_HTTP = [
+    ("float64 depth", lambda f: _npy(f.depth.astype(np.float64)), {}, 422, "depth"),
+    ("3-D depth", lambda f: _npy(np.stack([f.depth] * 2)), {}, 422, "depth"),
+    ("infinite depth", lambda f: _npy(np.full_like(f.depth, np.inf)), {}, 422, "depth"),
+    ("empty depth", lambda f: _npy(np.zeros_like(f.depth)), {}, 422, "depth"),
+    ("negative depth", lambda f: _npy(-f.depth), {}, 422, "depth"),
+    ("tiny depth", lambda f: _npy(f.depth[:8, :8]), {}, 422, "depth"),
+    ("not an image", lambda f: b"hello", {}, 422, "depth"),
+    ("non-rigid pose", lambda f: _npy(f.depth), {"camera_pose": (np.eye(4) * 2).tolist()}, 422, "request.camera_pose"),
+    ("3x3 pose", lambda f: _npy(f.depth), {"camera_pose": np.eye(3).tolist()}, 422, "request.camera_pose"),
+    ("principal point outside", lambda f: _npy(f.depth), {"intrinsics": {"fx": 570, "fy": 570, "cx": 900, "cy": 240}}, 422,
+     "request.intrinsics.cx"),
+    ("negative focal length", lambda f: _npy(f.depth), {"intrinsics": {"fx": -1, "fy": 570, "cx": 320, "cy": 240}}, 422,
+     "request.intrinsics.fx"),
+    ("unknown method", lambda f: _npy(f.depth), {"method": "magic"}, 422, "request.method"),
+    ("zero grasps", lambda f: _npy(f.depth), {"max_grasps": 0}, 422, "request.max_grasps"),
+    ("unknown option", lambda f: _npy(f.depth), {"options": {"colour": "red"}}, 422, "request.options.colour"),
+]
+
+
+@pytest.mark.parametrize("case,depth,override,status,field", BAD_HTTP, ids=[c[0] for c in BAD_HTTP])
+def test_http_bad_input_names_the_field(server, frame, case, depth, override, status, field):
+    r = _post(server, depth(frame), _body(frame, **override))
+    assert r.status_code == status, r.text
+    assert r.json()["error"]["field"] == field, r.json()
+
+
+def test_http_bad_json_oversize_and_timeout(server, frame):
+    r = requests.post(f"{server['url']}/v1/plan", files={"depth": ("d.npy", _npy(frame.depth))}, data={"request": "{not json"})
+    assert r.status_code == 422 and r.json()["error"]["field"].startswith("request")
+    r = requests.post(f"{server['url']}/v1/plan", files={"depth": ("d.npy", _npy(frame.depth))})
+    assert r.status_code == 422  # the request part is missing
+    big = b"\x93NUMPY" + bytes(70 * 2**20)
+    r = _post(server, big, _body(frame))
+    assert r.status_code == 413
+    r = _post(server, _npy(frame.depth), _body(frame, options={"timeout_s": 0.001}))
+    assert r.status_code == 504
+    assert requests.get(f"{server['url']}/healthz").status_code == 200 and server["proc"].poll() is None
+    metrics = requests.get(f"{server['url']}/metrics").text
+    invalid = [line for line in metrics.splitlines() if line.startswith("scenegrasp_requests_total{")
+               and 'status="invalid"' in line and 'transport="http"' in line]
+    assert invalid and sum(float(line.split()[-1]) for line in invalid) >= 3
+
+
+def test_grpc_bad_input_and_deadline(server, frame):
+    from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
+
+    with grpc.insecure_channel(server["grpc"]) as channel:
+        stub = planner_pb2_grpc.GraspPlannerStub(channel)
+        cases = [(dict(depth=planner_pb2.DepthImage(width=640, height=480, encoding="float32", data=b"1234")), "depth.data"),
+                 (dict(camera_pose=[1.0] * 16), "camera_pose"), (dict(camera_pose=[1.0] * 3), "camera_pose"),
+                 (dict(method="magic"), "method"),
+                 (dict(depth=planner_pb2.DepthImage(width=2, height=2, encoding="rgb8", data=b"1234")), "depth.encoding")]
+        for fields, name in cases:
+            with pytest.raises(grpc.RpcError) as err:
+                stub.Plan(_grpc_request(frame, **fields), timeout=30)
+            assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT and name in err.value.details(), err.value.details()
+        with pytest.raises(grpc.RpcError) as err:
+            stub.Plan(_grpc_request(frame), timeout=0.01)
+        assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+    assert server["proc"].poll() is None
+
+
+def test_concurrent_requests_answer_as_sequential_ones(server, frame):
+    cases = [dict(method="stg", options={"seed": s}) for s in (1, 2)] + [dict(method="baseline", options={"seed": 3}),
+                                                                          dict(method="sag", options={"seed": 4})]
+    sequential = [_post(server, _npy(frame.depth), _body(frame, **c)).json()["grasps"] for c in cases]
+    with ThreadPoolExecutor(4) as pool:
+        concurrent = list(pool.map(lambda c: _post(server, _npy(frame.depth), _body(frame, **c)).json()["grasps"], cases * 2))
+    for k, answer in enumerate(concurrent):
+        assert [g["position"] for g in answer] == [g["position"] for g in sequential[k % len(cases)]]
+
+
+def test_robot_client_executes_a_planned_grasp_in_the_simulated_world(server, frame):
+    from scenegrasp_client import PlannerClient, execute_first_feasible
+
+    from scenegrasp.objects import load_objects
+    from scenegrasp.sim.adapter import SimAdapter
+    from scenegrasp.sim.scenes import single_object_scene
+
+    for url in (server["url"], f"grpc://{server['grpc']}"):
+        client = PlannerClient(url)
+        answer = client.plan(frame.depth, frame.K, frame.camera_pose, method="stg", max_grasps=5)
+        client.close()
+        assert answer.grasps and answer.timings_ms["total"] > 0
+        world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
+        result = execute_first_feasible(SimAdapter(world), answer.grasps)
+        assert result.stage in ("done", "close", "lift", "approach")
+        assert result.held == (result.stage == "done")
