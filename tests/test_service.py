@@ -127,10 +127,9 @@ def test_png_millimetres_give_the_same_answer(server, frame):
 def _grpc_request(frame, **kw):
     from scenegrasp_client._proto import planner_pb2
 
-    depth = kw.pop("depth", frame.depth)
+    d = frame.depth
     K = frame.K
-    fields = dict(depth=planner_pb2.DepthImage(width=depth.shape[1], height=depth.shape[0], encoding="float32",
-                                               data=depth.astype("<f4").tobytes()),
+    fields = dict(depth=planner_pb2.DepthImage(width=d.shape[1], height=d.shape[0], encoding="float32", data=d.astype("<f4").tobytes()),
                   intrinsics=planner_pb2.Intrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2]),
                   camera_pose=frame.camera_pose.ravel().tolist(), method="stg", max_grasps=5, seed=0)
     fields.update(kw)
