@@ -8,9 +8,17 @@ from scenegrasp.cli import main
 from scenegrasp.frame import Frame
 
 
-def test_unbuilt_commands_say_so_and_fail(capsys):
-    assert main(["demo"]) != 0
-    assert "not built yet" in capsys.readouterr().err
+def test_demo_plans_draws_and_executes(tmp_path, capsys):
+    import pytest
+
+    from scenegrasp.completion.network import WEIGHTS_DIR
+
+    if not (WEIGHTS_DIR / "completion.pt").exists():
+        pytest.skip("completion model not shipped")
+    assert main(["demo", "--objects", "ycb:061_foam_brick", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert all(f"{m}:" in out for m in ("baseline", "stg", "sag"))
+    assert all((tmp_path / f"demo_{m}.png").stat().st_size > 1000 for m in ("baseline", "stg", "sag"))
 
 
 def test_eval_gqcnn_writes_metrics(tmp_path):

@@ -10,10 +10,6 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-NOT_BUILT = {
-    "demo": "the demo (issue: the scene-completion grasp planner, as a service)",
-}
-
 
 def _floats(text: str) -> list[float]:
     try:
@@ -198,9 +194,13 @@ def cmd_plan(args) -> int:
     return 0
 
 
-def cmd_not_built(args) -> int:
-    print(f"scenegrasp {args.command}: not built yet: {NOT_BUILT[args.command]}", file=sys.stderr)
-    return 2
+def cmd_demo(args) -> int:
+    from scenegrasp.demo import run_demo
+
+    for line in run_demo(args.objects, args.angle, Path(args.out), args.seed):
+        print(line)
+    print(f"wrote {args.out}/demo_baseline.png, demo_stg.png, demo_sag.png")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -302,10 +302,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="folder for metrics.json and plots")
     p.set_defaults(func=cmd_eval)
 
-    for name, text in NOT_BUILT.items():
-        p = sub.add_parser(name, help=f"(not built yet) {text}")
-        p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(func=cmd_not_built)
+    p = sub.add_parser("demo", help="plan on one simulated scene with every method, draw and execute the grasps")
+    p.add_argument("--objects", default="dev-clutter", help="object SPEC (one object: single scene; several: clutter)")
+    p.add_argument("--angle", type=float, default=45.0, help="camera angle to the table plane, deg")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="out/demo")
+    p.set_defaults(func=cmd_demo)
+
     return parser
 
 
@@ -315,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
         args.angles = [45.0]
     try:
         return args.func(args)
-    except (ValueError, NotImplementedError) as exc:
+    except (ValueError, NotImplementedError, FileNotFoundError) as exc:
         print(f"scenegrasp {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -22,6 +22,7 @@ from scenegrasp.grasping.grasp import Grasp
 from scenegrasp.perception import object_points, segment
 
 METHODS = ("baseline", "stg", "sag")
+MAX_APPROACH_UP = 0.3  # z component of the approach above which the arm, coming from above, cannot reach
 
 
 @dataclass
@@ -107,7 +108,7 @@ class GraspPipeline:
             for k, r in enumerate(regions):
                 mask[pixels[r, 0], pixels[r, 1]] = k + 1
             result = self.policies["top"].plan(frame.depth, frame.intrinsics, frame.camera_pose, mask, top_k=50, view="input")
-            grasps = [g for g in result.grasps if g.pose[2, 2] <= 0.3]
+            grasps = [g for g in result.grasps if g.pose[2, 2] <= MAX_APPROACH_UP]
             lap("grasp")
         else:
             if self.completer is None:

@@ -71,9 +71,18 @@ def predict_grids(model: network.CompletionNet, inputs: np.ndarray, batch: int =
 
 def train(config: CompletionTrainConfig, out: Path, name: str, report: Path | None = None, log_every: int = 20) -> dict:
     """Train, keep the best validation-IoU epoch, write OUT/NAME.pt, its card and a loss curve PNG."""
+    # tiny gradients late in training slow the CPU down by half unless denormals flush to zero; the
+    # flag is process-wide and breaks scipy's cKDTree here, so it is on only while training
+    torch.set_flush_denormal(True)
+    try:
+        return _train(config, out, name, report, log_every)
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | None = None, log_every: int = 20) -> dict:
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
-    torch.set_flush_denormal(True)
     rng = np.random.default_rng(config.seed)
     data = load_pairs(Path(config.data))
     val = load_pairs(Path(config.val_data))
@@ -131,7 +140,26 @@ def train(config: CompletionTrainConfig, out: Path, name: str, report: Path | No
             "machine": f"{platform.processor() or platform.machine()}, {config.threads} threads, torch {torch.__version__}",
             "validation": best, "history": history}
     network.save(model, out / f"{name}.pt", card)
+    write_card_markdown(json.loads((out / f"{name}.json").read_text()), out / f"{name}.md")
     return {k: card[k] for k in ("name", "train_pairs", "val_pairs", "parameters", "steps", "minutes", "validation")}
+
+
+def write_card_markdown(card: dict, path: Path) -> None:
+    """A readable model card (.md) beside the JSON one: data, command, seed, time, figures."""
+    v, t = card["validation"], card.get("test")
+    lines = [f"# Shape-completion model card: `{card['name']}`", "",
+             f"- Network: 3D hourglass on {card['grid']}^3, channels x{card['width']} (16, 32, 64 at x1), bottleneck "
+             f"{card['fc']} units, dropout {network.DROPOUT}; {card['parameters']:,} parameters.",
+             f"- Data: {card['train_pairs']:,} (partial, complete) pairs of {card['train_objects']} train objects "
+             f"(`{card['config']['data']}`); validation {card['val_pairs']:,} pairs of {card['val_objects']} val objects.",
+             f"- Command: `{card['command']}`", f"- Seed {card['config']['seed']}; {card['steps']:,} steps, "
+             f"{card['minutes']} min on {card['machine']}.",
+             f"- Validation objects (best epoch {v['epoch']}): IoU {v['iou']:.3f} (the observed voxels alone: {v['observed_iou']:.3f})."]
+    if t:
+        lines += [f"- Test, YCB `{t['objects']}` ({t['views_per_object']} real-camera views per object, seed {t['seed']}, "
+                  f"T = {t['samples']}):", "", "| completion | IoU | Chamfer (mm) |", "|---|---|---|"]
+        lines += [f"| {m} | {t[m]['iou']:.3f} | {t[m]['chamfer_mm']:.2f} |" for m in ("network", "observed", "baseline")]
+    path.write_text("\n".join(lines) + "\n")
 
 
 def _plot_history(history: dict, path: Path, name: str) -> None:
@@ -266,6 +294,7 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
                          "samples": samples, "network_iou": check["network"]["iou"],
                          "network_chamfer_mm": check["network"]["chamfer_mm"]}
         (network.WEIGHTS_DIR / f"{model_name}.json").write_text(json.dumps(card, indent=1))
+        write_card_markdown(card, network.WEIGHTS_DIR / f"{model_name}.md")
     return {m: {key: metrics[m][key] for key in ("iou", "chamfer_mm")} for m in ("network", "observed", "baseline")}
 
 

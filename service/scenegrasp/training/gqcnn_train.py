@@ -112,9 +112,18 @@ def _split_by_object(data: dict[str, np.ndarray]) -> tuple[dict, dict]:
 def train(config: TrainConfig, out: Path, name: str, log_every: int = 50, report: Path | None = None) -> dict:
     """Train, keep the best validation epoch, write OUT/gqcnn_NAME.pt and its card, and the loss
     curve and example crops as PNGs under ``report`` (default: OUT)."""
+    # tiny gradients late in training slow the CPU down by half unless denormals flush to zero; the
+    # flag is process-wide and breaks scipy's cKDTree here, so it is on only while training
+    torch.set_flush_denormal(True)
+    try:
+        return _train(config, out, name, log_every, report)
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, report: Path | None = None) -> dict:
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
-    torch.set_flush_denormal(True)  # tiny gradients late in training otherwise slow the CPU down by half
     rng = np.random.default_rng(config.seed)
     data = _load(config.data)
     n_train_objects = len(data["names"])

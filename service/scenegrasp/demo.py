@@ -1,0 +1,73 @@
+"""`scenegrasp demo`: the method on one simulated scene, start to finish, with pictures.
+
+A scene of the given objects (one object: resting at yaw 0; several: the paper's clutter box) is
+seen by the real camera; each method plans on that one Kinect frame; the input view is drawn with
+each method's five best grasps (fingers red, best thickest, approach white) and the best grasp is
+executed in the simulated world through the robot client's MotionAdapter interface.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from scenegrasp.geometry import invert, transform_points
+from scenegrasp.sim import hand
+
+
+def draw_grasps(path: Path, frame, grasps, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    ax.imshow(np.where(frame.depth > 0, frame.depth, np.nan), cmap="viridis")
+    w = hand.MAX_OPENING / 2
+    fingers = np.array([[0, -w, -hand.FINGER_LENGTH], [0, -w, 0], [0, w, 0], [0, w, -hand.FINGER_LENGTH], [0, 0, 0], [0, 0, -0.08]])
+    for rank, g in reversed(list(enumerate(grasps[:5]))):
+        cam = transform_points(invert(frame.camera_pose) @ g.pose, fingers)
+        uv = cam[:, :2] / cam[:, 2:3] * np.diag(frame.K)[:2] + frame.K[:2, 2]
+        ax.plot(uv[:4, 0], uv[:4, 1], "r-", lw=3 if rank == 0 else 1, alpha=1 if rank == 0 else 0.6)
+        ax.plot(uv[4:, 0], uv[4:, 1], "w-", lw=1)
+    ax.set_title(title, fontsize=9)
+    ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run_demo(spec: str, angle: float, out: Path, seed: int = 0) -> list[str]:
+    import torch
+    from scenegrasp_client import execute_first_feasible
+
+    from scenegrasp.objects import load_objects
+    from scenegrasp.pipeline import GraspPipeline
+    from scenegrasp.sim.adapter import SimAdapter
+    from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+    from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
+
+    objects = load_objects(spec)
+    if not objects:
+        raise ValueError(f"object spec {spec!r} has no usable object")
+
+    def scene():
+        return single_object_scene(objects[0], 0) if len(objects) == 1 else clutter_scene(objects, seed, "box")
+
+    world = scene()
+    with DepthRenderer(world) as renderer:
+        frame = capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng(seed))
+    pipeline = GraspPipeline("cpu")
+    out.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for method in ("baseline", "stg", "sag"):
+        torch.manual_seed(seed)
+        result = pipeline.plan(frame, method, max_grasps=10, seed=seed)
+        outcome = execute_first_feasible(SimAdapter(scene()), result.grasps) if result.grasps else None
+        verdict = "no grasp" if outcome is None else ("held" if outcome.held else f"failed at {outcome.stage}")
+        line = (f"{method}: {len(result.objects)} object(s), {len(result.grasps)} grasp(s), "
+                f"{result.timings_ms['total']:.0f} ms; best grasp executed in simulation: {verdict}")
+        draw_grasps(out / f"demo_{method}.png", frame, result.grasps, f"{method} ({angle:g} deg camera): {verdict}")
+        lines.append(line)
+    return lines
