@@ -1,7 +1,8 @@
 """A Franka Panda through franky (https://github.com/TimSchneider42/franky), the real robot's adapter.
 
-Not exercised here (no robot, franky needs libfranka and a real-time kernel); install franky on
-the robot PC. ``world_to_base`` (4, 4) maps the planner's world frame into the robot base frame
+Never run: there is no robot here (franky needs libfranka and a real-time kernel), and the calls
+below were written from memory of franky's API, not checked against its documentation; check
+them on the robot PC before trusting this adapter. ``world_to_base`` (4, 4) maps the planner's world frame into the robot base frame
 (identity when the planner was told the robot base is the world origin). The planner's TCP frame
 is the Franka Hand's TCP frame (z approach, y finger motion), 103.4 mm past the flange, which is
 franky's default end effector.
