@@ -32,6 +32,7 @@ from scenegrasp.completion import network
 from scenegrasp.completion.complete import occupancy_mesh
 from scenegrasp.completion.voxel import Framing
 from scenegrasp.geometry import transform_points
+from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step
 from scenegrasp.training.completion_data import CompletionDataConfig, generate, load_pairs, unpack
 
 CHAMFER_SAMPLES = 2000
@@ -71,13 +72,8 @@ def predict_grids(model: network.CompletionNet, inputs: np.ndarray, batch: int =
 
 def train(config: CompletionTrainConfig, out: Path, name: str, report: Path | None = None, log_every: int = 20) -> dict:
     """Train, keep the best validation-IoU epoch, write OUT/NAME.pt, its card and a loss curve PNG."""
-    # tiny gradients late in training slow the CPU down by half unless denormals flush to zero; the
-    # flag is process-wide and breaks scipy's cKDTree here, so it is on only while training
-    torch.set_flush_denormal(True)
-    try:
+    with flushing_denormals():
         return _train(config, out, name, report, log_every)
-    finally:
-        torch.set_flush_denormal(False)
 
 
 def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | None = None, log_every: int = 20) -> dict:
@@ -94,7 +90,8 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
     history = {"step": [], "train_loss": [], "val_epoch_step": [], "val_iou": []}
     val_targets = unpack(val["targets"], grid)
     val_observed = unpack(val["inputs"], grid)
-    best, best_state, start, step, running = None, None, time.perf_counter(), 0, []
+    best, best_state, start, step = None, None, time.perf_counter(), 0
+    loss_log = LossLog(history, log_every)
     for epoch in range(config.epochs):
         model.train()
         order = rng.permutation(len(data["inputs"]))
@@ -106,16 +103,9 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
             if rng.random() < 0.5:  # mirror about the camera's y-z plane
                 x, y = x.flip(2), y.flip(2)
             loss = loss_fn(model(x), y)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
+            optimiser_step(opt, loss)
             step += 1
-            running.append(loss.item())
-            if step % log_every == 0:
-                history["step"].append(step)
-                history["train_loss"].append(float(np.mean(running)))
-                bar.set_postfix(loss=f"{np.mean(running):.4f}")
-                running = []
+            loss_log.add(step, loss.item(), bar)
             if time.perf_counter() - start > config.max_minutes * 60:
                 break
         pred = np.maximum(predict_grids(model, val["inputs"]) >= 0.5, val_observed)

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from scenegrasp.grasping import fcgqcnn
 from scenegrasp.grasping.image_grasps import CROP, angle_bins, bin_angles
+from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step
 from scenegrasp.training.gqcnn_data import DatagenConfig, generate, load_shards
 
 
@@ -112,13 +113,8 @@ def _split_by_object(data: dict[str, np.ndarray]) -> tuple[dict, dict]:
 def train(config: TrainConfig, out: Path, name: str, log_every: int = 50, report: Path | None = None) -> dict:
     """Train, keep the best validation epoch, write OUT/gqcnn_NAME.pt and its card, and the loss
     curve and example crops as PNGs under ``report`` (default: OUT)."""
-    # tiny gradients late in training slow the CPU down by half unless denormals flush to zero; the
-    # flag is process-wide and breaks scipy's cKDTree here, so it is on only while training
-    torch.set_flush_denormal(True)
-    try:
+    with flushing_denormals():
         return _train(config, out, name, log_every, report)
-    finally:
-        torch.set_flush_denormal(False)
 
 
 def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, report: Path | None = None) -> dict:
@@ -145,7 +141,8 @@ def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, repor
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.lr, total_steps=config.epochs * steps_per_epoch, pct_start=0.05)
     loss_fn = torch.nn.BCEWithLogitsLoss(pos_weight=pos_weight)
     history = {"step": [], "train_loss": [], "val_epoch_step": [], "val_loss": [], "val_ap": []}
-    best, best_state, start, step, running = None, None, time.perf_counter(), 0, []
+    best, best_state, start, step = None, None, time.perf_counter(), 0
+    loss_log = LossLog(history, log_every)
     val_labels = val["positive"].astype(bool)
     for epoch in range(config.epochs):
         model.train()
@@ -156,17 +153,10 @@ def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, repor
             x, y_bin = augment(crops[idx].float(), bins[idx], int(rng.integers(8)))
             logits = model.crop_logits(x)[torch.arange(len(idx)), y_bin]
             loss = loss_fn(logits, labels[idx])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
+            optimiser_step(opt, loss)
             sched.step()
             step += 1
-            running.append(loss.item())
-            if step % log_every == 0:
-                history["step"].append(step)
-                history["train_loss"].append(float(np.mean(running)))
-                bar.set_postfix(loss=f"{np.mean(running):.3f}")
-                running = []
+            loss_log.add(step, loss.item(), bar)
             if time.perf_counter() - start > config.max_minutes * 60:
                 break
         scores = predict(model, val["crops"], val["bins"])
