@@ -52,7 +52,7 @@ def test_table_is_removed_from_object_points(apple_world, rng):
     with DepthRenderer(apple_world) as renderer:
         frame = capture(apple_world, renderer, real_camera_pose(45), KINECT, rng)
     pts, _ = object_points(frame)
-    regions = segment(pts)
+    regions = segment(pts, frame.camera_pose[:3, 3])
     apple = pts[regions[0]]
     assert len(apple) > 200 and apple[:, 2].min() > 0.009
     assert np.all(np.linalg.norm(apple[:, :2] - apple_world.object_pose(0)[:2, 3], axis=1) < 0.05)
@@ -71,3 +71,38 @@ def test_sag_views_are_the_upper_dodecahedron_faces():
     azimuths = np.sort(np.degrees(np.arctan2(axes[1:, 1], axes[1:, 0])) % 360)
     assert np.allclose(np.diff(azimuths), 72.0, atol=1e-6)
     assert all(np.allclose(np.linalg.norm(v[:3, 3] - target), 0.6) for v in views)
+
+
+def _visible_surface(mesh, viewpoint, spacing=0.002, noise=0.001, seed=0):
+    """Points of ``mesh`` that a camera at ``viewpoint`` sees, on a ``spacing`` m grid of rays, with noise."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    u, v = np.meshgrid(np.arange(-0.1, 0.1, spacing), np.arange(-0.1, 0.1, spacing))
+    directions = np.stack([u.ravel(), v.ravel(), np.zeros(u.size)], axis=1) - viewpoint
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    rays = np.hstack([np.tile(viewpoint, (len(directions), 1)), directions]).astype(np.float32)
+    distance = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    hit = np.isfinite(distance)
+    points = viewpoint + directions[hit] * distance[hit, None]
+    return points + np.random.default_rng(seed).normal(0, noise, points.shape)
+
+
+def test_segmentation_splits_touching_objects_but_not_a_box():
+    import trimesh
+
+    from scenegrasp.bench.segmentation import euclidean_segment
+
+    viewpoint = np.array([0.0, -0.5, 0.6])
+    left, right = trimesh.creation.icosphere(4, 0.03), trimesh.creation.icosphere(4, 0.03)
+    left.apply_translation([-0.03, 0, 0.03])
+    right.apply_translation([0.03, 0, 0.03])
+    pair = _visible_surface(trimesh.util.concatenate([left, right]), viewpoint)
+    regions = segment(pair, viewpoint)
+    assert len(regions) == 2 and len(euclidean_segment(pair, viewpoint)) == 1
+    for region in regions:  # each region is one sphere (up to noisy points at the contact)
+        assert max(np.mean(pair[region, 0] < 0), np.mean(pair[region, 0] > 0)) > 0.97
+    box = trimesh.creation.box(extents=(0.08, 0.05, 0.06))
+    box.apply_translation([0, 0, 0.03])
+    assert len(segment(_visible_surface(box, viewpoint), viewpoint)) == 1

@@ -62,6 +62,46 @@ def test_panda_reach_inside_and_outside_its_workspace(reach):
     assert reach.reachable(low[None])[0]
 
 
+def test_panda_kinematics_match_pybullet(reach):
+    import pybullet as pb
+
+    from scenegrasp.geometry import quat_xyzw
+    from scenegrasp.grasping.ranking import panda_urdf
+
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = pb.loadURDF(panda_urdf(), reach.base_pose[:3, 3].tolist(), quat_xyzw(reach.base_pose[:3, :3]).tolist(),
+                            useFixedBase=True, physicsClientId=client)
+        hand = [pb.getJointInfo(robot, j, physicsClientId=client)[12] for j in range(pb.getNumJoints(robot, physicsClientId=client))].index(b"panda_hand")
+        qs = np.random.default_rng(3).uniform(reach.lower, reach.upper, (10, 7))
+        poses, _, _ = reach.forward(qs)
+        for q, pose in zip(qs, poses):
+            for j, qj in enumerate(q):
+                pb.resetJointState(robot, j, qj, physicsClientId=client)
+            state = pb.getLinkState(robot, hand, computeForwardKinematics=True, physicsClientId=client)
+            assert np.allclose(state[4], pose[:3, 3], atol=1e-6)
+            assert np.allclose(np.reshape(pb.getMatrixFromQuaternion(state[5]), (3, 3)), pose[:3, :3], atol=1e-6)
+    finally:
+        pb.disconnect(client)
+    # the solver's answer puts the TCP on the grasp
+    grasp = top_down_pose(np.array([0.1, 0.05, 0.04]), np.array([1.0, 1.0]))
+    q, used = reach.joint_solution(grasp)
+    tip = reach.forward(q[None])[0][0]
+    assert np.linalg.norm(tip[:3, 3] + 0.1034 * tip[:3, 2] - used[:3, 3]) < 0.005
+
+
+def test_rank_prefers_grasps_near_the_centre_of_mass():
+    from scenegrasp.grasping.ranking import centres_of_mass
+
+    bar = trimesh.creation.box(extents=(0.3, 0.04, 0.04))
+    centre = centres_of_mass([bar])[0]
+    assert np.allclose(centre, 0.0, atol=1e-9)
+    end = Grasp(top_down_pose(np.array([0.13, 0, 0.02]), np.array([0, 1.0])), 0.05, 0.9, object_id=1)
+    middle = Grasp(top_down_pose(np.array([0.01, 0, 0.02]), np.array([0, 1.0])), 0.05, 0.8, object_id=1)
+    assert rank([end, middle], None, None, 2) == [end, middle]
+    assert rank([end, middle], None, None, 2, centres={1: centre}) == [middle, end]
+
+
 def test_rank_drops_colliding_and_unreachable_grasps(reach):
     from scenegrasp.grasping.analytic import SceneGeometry
 

@@ -106,7 +106,8 @@ def test_http_plan_answers_the_wire_contract(server, frame, method):
         assert is_rigid(m) and np.allclose(m[:3, 3], g["position"])
         assert abs(np.linalg.norm(g["quaternion_xyzw"]) - 1) < 1e-6 and 0 < g["width"] <= 0.08 and 0 <= g["quality"] <= 1
         assert np.linalg.norm(m[:2, 3]) < 0.15  # on the brick, near the workspace centre
-    assert [g["quality"] for g in a["grasps"]] == sorted((g["quality"] for g in a["grasps"]), reverse=True)
+    scores = [g["score"] for g in a["grasps"]]  # ranked by quality minus the centre-of-mass term
+    assert scores == sorted(scores, reverse=True) and all(g["score"] <= g["quality"] + 1e-9 for g in a["grasps"])
     stages = {"filter", "segment", "grasp", "rank", "total"} | ({"complete", "render"} if method != "baseline" else set())
     assert stages <= set(a["timings_ms"])
     if method == "sag":

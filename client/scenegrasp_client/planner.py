@@ -20,13 +20,15 @@ import numpy as np
 
 @dataclass
 class PlannedGrasp:
-    """pose (4, 4) TCP-to-world; width (m) jaw opening before closing; quality in [0, 1]."""
+    """pose (4, 4) TCP-to-world; width (m) jaw opening before closing; quality in [0, 1]; score:
+    what the planner ranked the grasps by (quality minus a centre-of-mass term for stg and sag)."""
 
     pose: np.ndarray
     width: float
     quality: float
     object_id: int
     view: str
+    score: float
 
 
 @dataclass
@@ -46,7 +48,7 @@ class PlannerError(RuntimeError):
 
 def _grasps(items) -> list[PlannedGrasp]:
     return [PlannedGrasp(np.asarray(g["matrix"], float).reshape(4, 4), float(g["width"]), float(g["quality"]),
-                         int(g["object_id"]), str(g["view"])) for g in items]
+                         int(g["object_id"]), str(g["view"]), float(g.get("score", g["quality"]))) for g in items]
 
 
 class PlannerClient:
@@ -106,7 +108,8 @@ class PlannerClient:
             a = self._stub.Plan(request, timeout=self.timeout_s)
         except grpc.RpcError as exc:
             raise PlannerError(exc.code().name, "", exc.details()) from None
-        grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width, g.quality, g.object_id, g.view) for g in a.grasps]
+        grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width, g.quality, g.object_id, g.view, g.score)
+                  for g in a.grasps]
         objects = [{"id": o.id, "points": o.points, "centroid": list(o.centroid), "bounds": [list(o.bounds_min), list(o.bounds_max)]}
                    for o in a.objects]
         return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id)

@@ -42,6 +42,13 @@ def cmd_scene(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.protocol == "segmentation":
+        from scenegrasp.bench.segmentation import run
+
+        if not args.out:
+            raise ValueError("bench segmentation needs --out")
+        print(json.dumps(run(args.objects or "val", args.scenes, Path(args.out), args.seed), indent=1))
+        return 0
     if args.protocol == "latency":
         from scenegrasp.bench.latency import run_latency
 
@@ -219,8 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scene)
 
     p = sub.add_parser("bench", help="measure planners in the simulated experiment")
-    p.add_argument("protocol", choices=["single", "clutter", "latency"],
-                   help="single / clutter: the paper's experiments; latency: the service's request latency over HTTP")
+    p.add_argument("protocol", choices=["single", "clutter", "latency", "segmentation"],
+                   help="single / clutter: the paper's experiments; latency: the service's request latency over HTTP; "
+                        "segmentation: perception's regions against the true objects in clutter (objects default: val)")
     p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top")
     p.add_argument("--objects", help="object SPEC")
     p.add_argument("--angles", type=_floats, default=[30.0, 45.0, 90.0], help="camera angles, deg (clutter: the first)")

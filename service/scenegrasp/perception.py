@@ -1,11 +1,25 @@
 """Perception: back-project a frame, crop it to the workspace, remove the table plane using the
-known camera pose, and segment the remaining points into objects (Euclidean clustering with
-open3d's DBSCAN)."""
+known camera pose, and segment the remaining points into objects.
+
+Segmentation splits the cloud where neighbouring surface patches meet in a concave crease and
+keeps convex and smooth connections (the local-convexity criterion of Stein et al., "Object
+Partitioning using Local Convexity", CVPR 2014): two convex objects that touch meet in a
+concave crease, while a box's edge is convex and a banana's inner side is smooth. On a 4 mm
+voxel grid of the points: normals (open3d, oriented towards the camera), then an edge between
+voxels closer than EDGE_RADIUS unless (n_j - n_i) . (p_j - p_i) / |p_j - p_i| < -CONCAVITY
+(concave), then connected components (scipy). Regions nested in another's footprint on the
+table are merged (a mug's floor seen through its opening), fragments under MIN_REGION_POINTS
+dropped. Written here because open3d has Euclidean clustering (DBSCAN, which merges touching
+objects) but no convexity-based segmentation, and PCL's LCCP has no maintained Python binding.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import open3d as o3d
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from scenegrasp.frame import Frame
 from scenegrasp.geometry import transform_points
@@ -14,7 +28,14 @@ from scenegrasp.sim.camera import backproject
 WORKSPACE_HALF = 0.25  # m, square around the world origin kept for planning
 TABLE_MARGIN = 0.010  # m, points lower than this above the table are table (3 sigma of the Kinect at 1.2 m)
 MAX_HEIGHT = 0.40  # m
-CLUSTER_EPS, CLUSTER_MIN_POINTS = 0.012, 30
+VOXEL = 0.004  # m, grid the segmentation works on
+NORMAL_RADIUS, NORMAL_NEIGHBOURS = 0.012, 30  # m, neighbourhood of a voxel's normal
+EDGE_RADIUS = 0.0075  # m, voxels closer than this are neighbours (direct and diagonal grid neighbours)
+VOXEL_CONCAVITY, MAX_CONCAVE_SHARE = 0.3, 0.3  # patches whose boundary voxels meet concavely this often are cut too
+SMOOTH_ANGLE = np.deg2rad(10.0)  # patches whose normals differ less than this are connected whatever their convexity
+SEED_SPACING = 0.02  # m, supervoxel seed grid
+NORMAL_WEIGHT = 0.02  # m per unit of normal difference in the supervoxel distance
+CONCAVITY = 0.0  # concave connections stronger than this are cut (unitless: normal difference along the step)
 MIN_REGION_POINTS = 60
 NESTED_FRACTION = 0.5
 
@@ -34,15 +55,17 @@ def object_points(frame: Frame, table_z: float = 0.0) -> tuple[np.ndarray, np.nd
     return pts[keep], pix[keep]
 
 
-def _inside(hull, xy: np.ndarray) -> float:
-    return float(np.mean(hull.find_simplex(xy) >= 0)) if hull is not None else 0.0
+def _inside(hull, xy: np.ndarray, samples: int = 200) -> float:
+    """Fraction of (about ``samples`` of) the (N, 2) points ``xy`` inside the footprint ``hull``."""
+    return float(np.mean(hull.find_simplex(xy[:: max(1, len(xy) // samples)]) >= 0)) if hull is not None else 0.0
 
 
 def _footprint(xy: np.ndarray):
-    from scipy.spatial import Delaunay
+    """Triangulation of the convex hull of (N, 2) points, or None where they are collinear."""
+    from scipy.spatial import ConvexHull, Delaunay
 
     try:
-        return Delaunay(xy)
+        return Delaunay(xy[ConvexHull(xy).vertices])
     except Exception:  # collinear footprint: nothing nests in it
         return None
 
@@ -66,16 +89,79 @@ def _merge_nested(points: np.ndarray, regions: list[np.ndarray]) -> list[np.ndar
     return merged
 
 
-def segment(points: np.ndarray) -> list[np.ndarray]:
-    """Indices of each object's points, largest first; every point in at most one region.
+def _cell_keys(points: np.ndarray, size: float) -> np.ndarray:
+    """(N,) one integer per grid cell of ``size`` m (the workspace spans far fewer than 2**20 cells a side)."""
+    cells = np.floor(points / size).astype(np.int64)
+    cells -= cells.min(axis=0)
+    return (cells[:, 0] << 40) | (cells[:, 1] << 20) | cells[:, 2]
 
-    Euclidean clusters (open3d DBSCAN, CLUSTER_EPS), clusters nested in a larger one's table
-    footprint merged into it, then fragments under MIN_REGION_POINTS (too small to complete or
-    grasp) and DBSCAN's noise points dropped."""
-    if len(points) < CLUSTER_MIN_POINTS:
+
+def _voxels(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) mean point of each occupied VOXEL cell and (N,) the cell of every point."""
+    _, cell, counts = np.unique(_cell_keys(points, VOXEL), return_inverse=True, return_counts=True)
+    centres = np.zeros((len(counts), 3))
+    np.add.at(centres, cell, points)
+    return centres / counts[:, None], cell
+
+
+def _supervoxels(centres: np.ndarray, normals: np.ndarray, iterations: int = 4) -> np.ndarray:
+    """(V,) supervoxel of each voxel: k-means on position and normal (metres, and normals scaled
+    by NORMAL_WEIGHT), seeded on a SEED_SPACING grid, so that a patch does not straddle a crease."""
+    features = np.hstack([centres, NORMAL_WEIGHT * normals])
+    _, first = np.unique(_cell_keys(centres, SEED_SPACING), return_index=True)
+    seeds = features[first]
+    for _ in range(iterations):
+        label = cKDTree(seeds).query(features)[1]
+        counts = np.bincount(label, minlength=len(seeds))
+        sums = np.zeros_like(seeds)
+        np.add.at(sums, label, features)
+        seeds = sums[counts > 0] / counts[counts > 0, None]
+    return cKDTree(seeds).query(features)[1]
+
+
+def _convexity(positions: np.ndarray, normals: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """(P,) (n_j - n_i) . (p_j - p_i) / |p_j - p_i| of each pair (i, j): > 0 convex, < 0 concave."""
+    step = positions[pairs[:, 1]] - positions[pairs[:, 0]]
+    step /= np.maximum(np.linalg.norm(step, axis=1, keepdims=True), 1e-12)
+    return np.sum((normals[pairs[:, 1]] - normals[pairs[:, 0]]) * step, axis=1)
+
+
+def convex_components(points: np.ndarray, viewpoint: np.ndarray, concavity: float = CONCAVITY) -> np.ndarray:
+    """(N,) component label of each point: supervoxels connected where the surface between them
+    is convex or smooth (module doc)."""
+    centres, cell = _voxels(points)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(centres))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=NORMAL_RADIUS, max_nn=NORMAL_NEIGHBOURS))
+    cloud.orient_normals_towards_camera_location(np.asarray(viewpoint, float))
+    normals = np.asarray(cloud.normals)
+    patch = _supervoxels(centres, normals)
+    count = np.bincount(patch)
+    middle = np.zeros((len(count), 3))
+    np.add.at(middle, patch, centres)
+    middle /= np.maximum(count, 1)[:, None]
+    normal = np.zeros((len(count), 3))
+    np.add.at(normal, patch, normals)
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    touching = cKDTree(centres).query_pairs(EDGE_RADIUS, output_type="ndarray")
+    touching = touching[patch[touching[:, 0]] != patch[touching[:, 1]]]
+    keys, boundary = np.unique(np.sort(patch[touching], axis=1) @ np.array([len(count), 1]), return_inverse=True)
+    pairs = np.stack([keys // len(count), keys % len(count)], axis=1)
+    concave_share = np.bincount(boundary, _convexity(centres, normals, touching) < -VOXEL_CONCAVITY) / np.bincount(boundary)
+    smooth = np.sum(normal[pairs[:, 0]] * normal[pairs[:, 1]], axis=1) >= np.cos(SMOOTH_ANGLE)
+    convex = (_convexity(middle, normal, pairs) >= -concavity) & (concave_share <= MAX_CONCAVE_SHARE)
+    keep = pairs[smooth | convex]
+    graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(len(count),) * 2)
+    _, labels = connected_components(graph, directed=False)
+    return labels[patch[cell]]
+
+
+def segment(points: np.ndarray, viewpoint: np.ndarray) -> list[np.ndarray]:
+    """Indices of each object's points (``points`` (N, 3) world, m; ``viewpoint`` (3,) the camera
+    position), largest first; every point in at most one region (module doc)."""
+    if len(points) < MIN_REGION_POINTS:
         return []
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    labels = np.asarray(cloud.cluster_dbscan(eps=CLUSTER_EPS, min_points=CLUSTER_MIN_POINTS))
-    regions = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)] if labels.size and labels.max() >= 0 else []
-    regions = _merge_nested(points, regions)
+    labels = convex_components(points, viewpoint)
+    order = np.argsort(labels, kind="stable")
+    regions = np.split(order, np.flatnonzero(np.diff(labels[order])) + 1)
+    regions = _merge_nested(points, [r for r in regions if len(r) >= MIN_REGION_POINTS // 4])
     return sorted((r for r in regions if len(r) >= MIN_REGION_POINTS), key=len, reverse=True)

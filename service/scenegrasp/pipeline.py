@@ -2,7 +2,8 @@
 
     filter + segment (perception) -> complete each region (completion) -> estimated scene and
     its views with the paper's noise (views) -> FC-GQ-CNN on each view (grasping.policy) ->
-    drop colliding and unreachable grasps, sort (grasping.ranking)
+    drop colliding and unreachable grasps, sort by quality and closeness to the completed
+    object's centre of mass (grasping.ranking)
 
 Methods: ``baseline`` runs the grasp network on the input view itself (the paper's FC-GQ-CNN
 baseline; no completion, so only reach is checked); ``stg`` uses the top view of the completed
@@ -79,7 +80,7 @@ class GraspPipeline:
              sag_model: str = "all", table_z: float = 0.0) -> PlanResult:
         """Ranked grasps for ``frame`` by ``method`` (baseline, stg or sag)."""
         from scenegrasp.grasping.analytic import SceneGeometry
-        from scenegrasp.grasping.ranking import rank
+        from scenegrasp.grasping.ranking import centres_of_mass, rank
         from scenegrasp.views import render_views
 
         if method not in METHODS:
@@ -95,14 +96,14 @@ class GraspPipeline:
 
         points, pixels = object_points(frame, table_z)
         lap("filter")
-        regions = segment(points)
+        regions = segment(points, frame.camera_pose[:3, 3])
         lap("segment")
         objects = [ObjectFound(k + 1, len(r), points[r].mean(axis=0).tolist(),
                                [points[r].min(axis=0).tolist(), points[r].max(axis=0).tolist()]) for k, r in enumerate(regions)]
         if not regions:
             return PlanResult([], [], timings, self.model)
         grasps: list[Grasp] = []
-        scene = None
+        scene, centres = None, None
         if method == "baseline":
             mask = np.zeros(frame.depth.shape, np.int32)
             for k, r in enumerate(regions):
@@ -133,7 +134,8 @@ class GraspPipeline:
                 grasps += result.grasps
             lap("grasp")
             scene = SceneGeometry(meshes, table_z)
-        ranked = rank(grasps, scene, self.reach, max_grasps)
+            centres = dict(zip(kept_ids, centres_of_mass(meshes)))
+        ranked = rank(grasps, scene, self.reach, max_grasps, centres=centres)
         lap("rank")
         timings["total"] = sum(timings.values())
         return PlanResult(ranked, objects, timings, self.model)

@@ -24,7 +24,7 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1bscenegrasp/v1/planner.proto\x12\rscenegrasp.v1\"<\n\nIntrinsics\x12\n\n\x02\x66x\x18\x01 \x01(\x01\x12\n\n\x02\x66y\x18\x02 \x01(\x01\x12\n\n\x02\x63x\x18\x03 \x01(\x01\x12\n\n\x02\x63y\x18\x04 \x01(\x01\"K\n\nDepthImage\x12\r\n\x05width\x18\x01 \x01(\r\x12\x0e\n\x06height\x18\x02 \x01(\r\x12\x10\n\x08\x65ncoding\x18\x03 \x01(\t\x12\x0c\n\x04\x64\x61ta\x18\x04 \x01(\x0c\"\xc0\x01\n\x0bPlanRequest\x12(\n\x05\x64\x65pth\x18\x01 \x01(\x0b\x32\x19.scenegrasp.v1.DepthImage\x12-\n\nintrinsics\x18\x02 \x01(\x0b\x32\x19.scenegrasp.v1.Intrinsics\x12\x13\n\x0b\x63\x61mera_pose\x18\x03 \x03(\x01\x12\x0e\n\x06method\x18\x04 \x01(\t\x12\x12\n\nmax_grasps\x18\x05 \x01(\r\x12\x0c\n\x04seed\x18\x06 \x01(\x04\x12\x11\n\tsag_model\x18\x07 \x01(\t\"\x83\x01\n\x05Grasp\x12\x10\n\x08position\x18\x01 \x03(\x01\x12\x17\n\x0fquaternion_xyzw\x18\x02 \x03(\x01\x12\x0e\n\x06matrix\x18\x03 \x03(\x01\x12\r\n\x05width\x18\x04 \x01(\x01\x12\x0f\n\x07quality\x18\x05 \x01(\x01\x12\x11\n\tobject_id\x18\x06 \x01(\x05\x12\x0c\n\x04view\x18\x07 \x01(\t\"c\n\x0bObjectFound\x12\n\n\x02id\x18\x01 \x01(\x05\x12\x0e\n\x06points\x18\x02 \x01(\r\x12\x10\n\x08\x63\x65ntroid\x18\x03 \x03(\x01\x12\x12\n\nbounds_min\x18\x04 \x03(\x01\x12\x12\n\nbounds_max\x18\x05 \x03(\x01\"\xcc\x02\n\x0cPlanResponse\x12$\n\x06grasps\x18\x01 \x03(\x0b\x32\x14.scenegrasp.v1.Grasp\x12+\n\x07objects\x18\x02 \x03(\x0b\x32\x1a.scenegrasp.v1.ObjectFound\x12>\n\ntimings_ms\x18\x03 \x03(\x0b\x32*.scenegrasp.v1.PlanResponse.TimingsMsEntry\x12\x35\n\x05model\x18\x04 \x03(\x0b\x32&.scenegrasp.v1.PlanResponse.ModelEntry\x12\x12\n\nrequest_id\x18\x05 \x01(\t\x1a\x30\n\x0eTimingsMsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x1a,\n\nModelEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\t:\x02\x38\x01\x32O\n\x0cGraspPlanner\x12?\n\x04Plan\x12\x1a.scenegrasp.v1.PlanRequest\x1a\x1b.scenegrasp.v1.PlanResponseb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1bscenegrasp/v1/planner.proto\x12\rscenegrasp.v1\"<\n\nIntrinsics\x12\n\n\x02\x66x\x18\x01 \x01(\x01\x12\n\n\x02\x66y\x18\x02 \x01(\x01\x12\n\n\x02\x63x\x18\x03 \x01(\x01\x12\n\n\x02\x63y\x18\x04 \x01(\x01\"K\n\nDepthImage\x12\r\n\x05width\x18\x01 \x01(\r\x12\x0e\n\x06height\x18\x02 \x01(\r\x12\x10\n\x08\x65ncoding\x18\x03 \x01(\t\x12\x0c\n\x04\x64\x61ta\x18\x04 \x01(\x0c\"\xc0\x01\n\x0bPlanRequest\x12(\n\x05\x64\x65pth\x18\x01 \x01(\x0b\x32\x19.scenegrasp.v1.DepthImage\x12-\n\nintrinsics\x18\x02 \x01(\x0b\x32\x19.scenegrasp.v1.Intrinsics\x12\x13\n\x0b\x63\x61mera_pose\x18\x03 \x03(\x01\x12\x0e\n\x06method\x18\x04 \x01(\t\x12\x12\n\nmax_grasps\x18\x05 \x01(\r\x12\x0c\n\x04seed\x18\x06 \x01(\x04\x12\x11\n\tsag_model\x18\x07 \x01(\t\"\x92\x01\n\x05Grasp\x12\x10\n\x08position\x18\x01 \x03(\x01\x12\x17\n\x0fquaternion_xyzw\x18\x02 \x03(\x01\x12\x0e\n\x06matrix\x18\x03 \x03(\x01\x12\r\n\x05width\x18\x04 \x01(\x01\x12\x0f\n\x07quality\x18\x05 \x01(\x01\x12\x11\n\tobject_id\x18\x06 \x01(\x05\x12\x0c\n\x04view\x18\x07 \x01(\t\x12\r\n\x05score\x18\x08 \x01(\x01\"c\n\x0bObjectFound\x12\n\n\x02id\x18\x01 \x01(\x05\x12\x0e\n\x06points\x18\x02 \x01(\r\x12\x10\n\x08\x63\x65ntroid\x18\x03 \x03(\x01\x12\x12\n\nbounds_min\x18\x04 \x03(\x01\x12\x12\n\nbounds_max\x18\x05 \x03(\x01\"\xcc\x02\n\x0cPlanResponse\x12$\n\x06grasps\x18\x01 \x03(\x0b\x32\x14.scenegrasp.v1.Grasp\x12+\n\x07objects\x18\x02 \x03(\x0b\x32\x1a.scenegrasp.v1.ObjectFound\x12>\n\ntimings_ms\x18\x03 \x03(\x0b\x32*.scenegrasp.v1.PlanResponse.TimingsMsEntry\x12\x35\n\x05model\x18\x04 \x03(\x0b\x32&.scenegrasp.v1.PlanResponse.ModelEntry\x12\x12\n\nrequest_id\x18\x05 \x01(\t\x1a\x30\n\x0eTimingsMsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x1a,\n\nModelEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\t:\x02\x38\x01\x32O\n\x0cGraspPlanner\x12?\n\x04Plan\x12\x1a.scenegrasp.v1.PlanRequest\x1a\x1b.scenegrasp.v1.PlanResponseb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -42,15 +42,15 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_PLANREQUEST']._serialized_start=186
   _globals['_PLANREQUEST']._serialized_end=378
   _globals['_GRASP']._serialized_start=381
-  _globals['_GRASP']._serialized_end=512
-  _globals['_OBJECTFOUND']._serialized_start=514
-  _globals['_OBJECTFOUND']._serialized_end=613
-  _globals['_PLANRESPONSE']._serialized_start=616
-  _globals['_PLANRESPONSE']._serialized_end=948
-  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_start=854
-  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_end=902
-  _globals['_PLANRESPONSE_MODELENTRY']._serialized_start=904
-  _globals['_PLANRESPONSE_MODELENTRY']._serialized_end=948
-  _globals['_GRASPPLANNER']._serialized_start=950
-  _globals['_GRASPPLANNER']._serialized_end=1029
+  _globals['_GRASP']._serialized_end=527
+  _globals['_OBJECTFOUND']._serialized_start=529
+  _globals['_OBJECTFOUND']._serialized_end=628
+  _globals['_PLANRESPONSE']._serialized_start=631
+  _globals['_PLANRESPONSE']._serialized_end=963
+  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_start=869
+  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_end=917
+  _globals['_PLANRESPONSE_MODELENTRY']._serialized_start=919
+  _globals['_PLANRESPONSE_MODELENTRY']._serialized_end=963
+  _globals['_GRASPPLANNER']._serialized_start=965
+  _globals['_GRASPPLANNER']._serialized_end=1044
 # @@protoc_insertion_point(module_scope)

@@ -55,7 +55,7 @@ def _request_model(req: planner_pb2.PlanRequest) -> PlanRequestModel:
 
 def _response(answer: dict) -> planner_pb2.PlanResponse:
     grasps = [planner_pb2.Grasp(position=g["position"], quaternion_xyzw=g["quaternion_xyzw"],
-                                matrix=np.asarray(g["matrix"]).ravel().tolist(), width=g["width"], quality=g["quality"],
+                                matrix=np.asarray(g["matrix"]).ravel().tolist(), width=g["width"], quality=g["quality"], score=g["score"],
                                 object_id=g["object_id"], view=g["view"]) for g in answer["grasps"]]
     objects = [planner_pb2.ObjectFound(id=o["id"], points=o["points"], centroid=o["centroid"],
                                        bounds_min=o["bounds"][0], bounds_max=o["bounds"][1]) for o in answer["objects"]]

@@ -2,15 +2,16 @@
 
 - ``oracle``: analytic robust quality on the true meshes at their true poses (the frame's
   ground truth): the upper bound of what a planner could do with this hand. Grasps are ranked
-  by quality minus COM_WEIGHT times the distance of the grasp centre from the object's centre
-  of mass: force closure ignores gravity, but a grasp far from the centre of mass lets a heavy
-  object pivot out of the pads when it is lifted and turned.
+  by quality minus ranking.COM_WEIGHT times the distance of the grasp centre from the object's
+  centre of mass: force closure ignores gravity, but a grasp far from the centre of mass lets a
+  heavy object pivot out of the pads when it is lifted and turned.
 - ``naive``: a top-down grasp at each segmented object's centroid, jaws across its narrow side
   (the minor principal axis of its points seen from above): the floor. It sees only the depth.
 - ``fcgqcnn``: the paper's baseline: the grasp network (shipped model ``top``) on the real
   camera's depth image, objects segmented by perception; grasps approach along the camera's
   optical axis. ``stg``, ``sag`` (grasp network ``all``) and ``sag-top``: the scene-completion
-  pipeline (pipeline.py). All three keep only grasps the Panda can reach.
+  pipeline (pipeline.py), which ranks with the same centre-of-mass term on the completed
+  meshes. All three keep only grasps the Panda can reach.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 from scenegrasp.frame import Frame
 from scenegrasp.grasping.analytic import plan_on_meshes
 from scenegrasp.grasping.grasp import Grasp, top_down_pose
+from scenegrasp.grasping.ranking import COM_WEIGHT, centres_of_mass
 from scenegrasp.objects import ObjectModel, load_by_name
 from scenegrasp.perception import object_points, segment
 from scenegrasp.sim import hand
@@ -36,7 +38,6 @@ class Planner(Protocol):
 
 class OraclePlanner:
     name = "oracle"
-    COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the centre of mass
 
     def __init__(self, objects: list[ObjectModel] | None = None, seed: int = 0, n_points: int = 300):
         self._objects = {o.name: o for o in objects or []}
@@ -59,12 +60,11 @@ class OraclePlanner:
             mesh.apply_transform(pose)
             meshes.append(mesh)
         grasps = plan_on_meshes(meshes, self._rng, n_points=self.n_points)
-        coms = np.array([(m if m.is_watertight else m.convex_hull).center_mass for m in meshes])
-        com_distance = np.linalg.norm(coms[grasps.object_ids] - grasps.poses[:, :3, 3], axis=1)
-        score = grasps.quality - self.COM_WEIGHT * com_distance
+        com_distance = np.linalg.norm(centres_of_mass(meshes)[grasps.object_ids] - grasps.poses[:, :3, 3], axis=1)
+        score = grasps.quality - COM_WEIGHT * com_distance
         order = [g for g in np.argsort(-score, kind="stable") if grasps.quality[g] > 0]
         return [Grasp(grasps.poses[g], float(grasps.widths[g]), float(grasps.quality[g]),
-                      int(ids[grasps.object_ids[g]]), "oracle") for g in order[:50]]
+                      int(ids[grasps.object_ids[g]]), "oracle", float(score[g])) for g in order[:50]]
 
 
 class NaivePlanner:
@@ -74,7 +74,7 @@ class NaivePlanner:
     def plan(self, frame: Frame) -> list[Grasp]:
         points, _ = object_points(frame)
         out = []
-        for rank, region in enumerate(segment(points)):
+        for rank, region in enumerate(segment(points, frame.camera_pose[:3, 3])):
             pts = points[region]
             xy = pts[:, :2] - pts[:, :2].mean(axis=0)
             _, evecs = np.linalg.eigh(np.cov(xy.T))

@@ -12,18 +12,21 @@ from scenegrasp.geometry import make_pose, quat_xyzw
 @dataclass
 class Grasp:
     """pose: (4, 4) TCP-to-world (z approach, y closing axis); width: jaw opening (m);
-    quality in [0, 1]; object_id: index of the object it targets (-1 if unknown); view: where it came from."""
+    quality in [0, 1]; object_id: index of the object it targets (-1 if unknown); view: where it
+    came from; score: what ranking ordered it by (grasping/ranking.py; the quality until ranked)."""
 
     pose: np.ndarray
     width: float
     quality: float
     object_id: int = -1
     view: str = ""
+    score: float | None = None
 
     def to_dict(self) -> dict:
         return {"position": self.pose[:3, 3].tolist(), "quaternion_xyzw": quat_xyzw(self.pose[:3, :3]).tolist(),
                 "matrix": self.pose.tolist(), "width": float(self.width), "quality": float(self.quality),
-                "object_id": int(self.object_id), "view": self.view}
+                "object_id": int(self.object_id), "view": self.view,
+                "score": float(self.quality if self.score is None else self.score)}
 
 
 def grasp_frames(centres: np.ndarray, closing: np.ndarray, approach: np.ndarray) -> np.ndarray:

@@ -1,21 +1,34 @@
-"""Ranking: drop grasps the hand cannot take in the estimated scene or the arm cannot reach, sort by quality.
+"""Ranking: drop grasps the hand cannot take in the estimated scene or the arm cannot reach; sort
+by quality, minus a centre-of-mass term where the object's shape is known.
 
 - Collision: the open hand swept from its pre-grasp pose (grasping/analytic.collision_free)
   against every completed mesh and the table.
-- Reach: inverse kinematics of a Franka Panda (pybullet_data's franka_panda URDF, Apache-2.0,
-  joint limits from the URDF) at its base pose (default: 60 cm behind the workspace centre on
-  the -y side, facing +y); a grasp is reachable when an IK solution within the joint limits puts
-  the TCP within REACH_TOLERANCE of the grasp (position) and REACH_ANGLE_TOLERANCE (orientation). The parallel jaw is symmetric, so a grasp turned by half
-  a turn about its approach is the same grasp: both are tried. The TCP sits TCP_OFFSET along the
-  hand's z axis from the ``panda_hand`` link (the Franka Hand's documented 103.4 mm flange-to-TCP).
+- Reach: inverse kinematics of a Franka Panda (pybullet_data's franka_panda URDF, Apache-2.0:
+  its joint chain and joint limits) at its base pose (default: 60 cm behind the workspace centre
+  on the -y side, facing +y); a grasp is reachable when a solution within the joint limits puts
+  the TCP within REACH_TOLERANCE of the grasp (position) and REACH_ANGLE_TOLERANCE
+  (orientation). The parallel jaw is symmetric, so a grasp turned by half a turn about its
+  approach is the same grasp: both are tried. The TCP sits TCP_OFFSET along the hand's z axis
+  from the ``panda_hand`` link (the Franka Hand's documented 103.4 mm flange-to-TCP).
+- Order: quality - COM_WEIGHT x the distance of the grasp centre from the centre of mass of its
+  object's (completed) mesh. Force closure, and so the grasp network's label, ignores gravity:
+  a grasp far from the centre of mass lets a heavy or long object pivot out of the pads when it
+  is lifted. The oracle planner ranks with the same term.
+
+Why the kinematics are written here: the solver runs damped least squares from 14 seeds, for
+both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
+pybullet (and the URDF libraries) evaluate one configuration per call, which made the reach
+check 1.5 s of a 1.7 s SAG request; numpy forward kinematics over the whole batch takes a few
+ms per iteration. The chain is read from the URDF, and a test checks it against pybullet's.
 """
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.geometry import quat_xyzw
 from scenegrasp.grasping.grasp import Grasp
 
 TCP_OFFSET = 0.1034  # m, panda_hand (flange) to TCP
@@ -24,117 +37,163 @@ REACH_ANGLE_TOLERANCE = np.deg2rad(3.0)
 DEFAULT_BASE = np.array([[0.0, -1, 0, 0], [1, 0, 0, -0.6], [0, 0, 1, 0], [0, 0, 0, 1]])  # 60 cm behind the workspace centre (-y), facing +y
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]  # the Panda's "ready" joint configuration (rad)
 FLIP = np.diag([-1.0, -1.0, 1.0])  # half a turn about the approach (z)
-EXTRA_SEEDS = 12
+RANDOM_SEEDS = 13  # fixed random start configurations besides READY (a far-tilted hand is found only from some)
+IK_ITERATIONS = 60
+IK_DAMPING = 0.05
+COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
+
+
+def panda_urdf() -> str:
+    import pybullet_data
+
+    return f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf"
+
+
+def _origin(joint: ET.Element) -> np.ndarray:
+    """(4, 4) transform of a URDF joint's <origin> (xyz, fixed-axis rpy)."""
+    element = joint.find("origin")
+    pose = np.eye(4)
+    if element is not None:
+        pose[:3, :3] = Rotation.from_euler("xyz", [float(v) for v in element.get("rpy", "0 0 0").split()]).as_matrix()
+        pose[:3, 3] = [float(v) for v in element.get("xyz", "0 0 0").split()]
+    return pose
+
+
+def _axis(joint: ET.Element) -> np.ndarray:
+    element = joint.find("axis")
+    return np.array([float(v) for v in (element.get("xyz") if element is not None else "1 0 0").split()])
 
 
 class PandaReach:
-    """Inverse kinematics of a Panda arm whose base sits at ``base_pose`` (4, 4) in the world."""
+    """Batched forward and inverse kinematics of a Panda arm whose base sits at ``base_pose`` (4, 4) in the world."""
 
-    def __init__(self, base_pose: np.ndarray = DEFAULT_BASE):
-        import pybullet as pb
-        import pybullet_data
-
-        self.pb = pb
-        self.client = pb.connect(pb.DIRECT)
+    def __init__(self, base_pose: np.ndarray = DEFAULT_BASE, urdf: str | None = None, tip: str = "panda_hand"):
         self.base_pose = np.asarray(base_pose, float)
-        self.robot = pb.loadURDF(f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf",
-                                 basePosition=self.base_pose[:3, 3].tolist(),
-                                 baseOrientation=quat_xyzw(self.base_pose[:3, :3]).tolist(),
-                                 useFixedBase=True, physicsClientId=self.client)
-        names = [pb.getJointInfo(self.robot, j, physicsClientId=self.client)[12].decode()
-                 for j in range(pb.getNumJoints(self.robot, physicsClientId=self.client))]
-        self.hand = names.index("panda_hand")
-        self.arm = [j for j in range(7)]
-        info = [pb.getJointInfo(self.robot, j, physicsClientId=self.client) for j in self.arm]
-        self.lower = np.array([i[8] for i in info])
-        self.upper = np.array([i[9] for i in info])
+        joints = {j.find("child").get("link"): j for j in ET.parse(urdf or panda_urdf()).getroot().iter("joint")}
+        chain, link = [], tip
+        while link in joints:  # walk from the tip to the root
+            chain.append(joints[link])
+            link = joints[link].find("parent").get("link")
+        chain.reverse()
+        self.origins = [_origin(j) for j in chain]  # joint frame in its parent link's frame
+        self.revolute = [j.get("type") == "revolute" for j in chain]
+        limits = [j.find("limit") for j, r in zip(chain, self.revolute) if r]
+        self.lower = np.array([float(lim.get("lower")) for lim in limits])
+        self.upper = np.array([float(lim.get("upper")) for lim in limits])
+        if len(self.lower) != 7 or any(np.abs(_axis(j) - [0, 0, 1]).max() > 0 for j, r in zip(chain, self.revolute) if r):
+            raise ValueError(f"{urdf}: expected 7 revolute joints about their z axes up to {tip!r}")
+        self.seeds = np.vstack([READY, np.random.default_rng(0).uniform(self.lower, self.upper, (RANDOM_SEEDS, 7))])
 
     def close(self) -> None:
-        self.pb.disconnect(self.client)
+        """Nothing to release (kept for callers that used the pybullet-backed version)."""
 
-    def _hand_pose(self, q: np.ndarray) -> tuple[np.ndarray, Rotation]:
-        """Forward kinematics: (position (3,), orientation) of the hand link frame at joint angles ``q``;
-        also keeps the frame origin in the link's centre-of-mass frame (where pybullet's Jacobian is taken)."""
-        for j, qj in zip(self.arm, q):
-            self.pb.resetJointState(self.robot, j, qj, physicsClientId=self.client)
-        state = self.pb.getLinkState(self.robot, self.hand, computeForwardKinematics=True, physicsClientId=self.client)
-        self._origin_in_com = Rotation.from_quat(state[1]).inv().apply(np.subtract(state[4], state[0]))
-        return np.array(state[4]), Rotation.from_quat(state[5])
+    def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(N, 7) joint angles -> (hand poses (N, 4, 4), joint positions (N, 7, 3), joint axes (N, 7, 3)) in the world."""
+        pose = np.broadcast_to(self.base_pose, (len(q), 4, 4)).copy()
+        positions, axes, k = [], [], 0
+        for origin, revolute in zip(self.origins, self.revolute):
+            pose = pose @ origin
+            if revolute:
+                positions.append(pose[:, :3, 3])
+                axes.append(pose[:, :3, 2])
+                c, s = np.cos(q[:, k]), np.sin(q[:, k])
+                turn = np.zeros((len(q), 4, 4))
+                turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1] = c, -s, s, c
+                turn[:, 2, 2] = turn[:, 3, 3] = 1.0
+                pose = pose @ turn
+                k += 1
+        return pose, np.stack(positions, axis=1), np.stack(axes, axis=1)
 
-    def _solve(self, hand_pose: np.ndarray, hint: np.ndarray | None = None, iterations: int = 40,
-               damping: float = 0.05) -> np.ndarray | None:
-        """Joint angles within the limits putting the hand link at ``hand_pose``, or None.
+    def _error(self, q: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(errors (N, 6): position (m) and rotation vector (rad) from the hand to ``targets``;
+        the geometric Jacobian (N, 6, 7) in the world frame)."""
+        pose, positions, axes = self.forward(q)
+        turn = Rotation.from_matrix(targets[:, :3, :3] @ np.transpose(pose[:, :3, :3], (0, 2, 1)))
+        error = np.hstack([targets[:, :3, 3] - pose[:, :3, 3], turn.as_rotvec()])
+        linear = np.cross(axes, pose[:, None, :3, 3] - positions)
+        return error, np.concatenate([linear, axes], axis=2).transpose(0, 2, 1)
 
-        pybullet's own IK does not keep to the joint limits (seen here: it answered joint 2 at
-        2.92 rad for a limit of 1.83), so this is a damped least-squares iteration on pybullet's
-        forward kinematics and Jacobian, clamped to the limits at every step, from several seeds:
-        ``hint`` (the solution of a neighbouring grasp), the ready pose, pybullet's (clamped)
-        answer, and EXTRA_SEEDS fixed random configurations (a far-tilted hand, e.g. approaching
-        30 deg above the table, is found only from some starts)."""
-        pb, c = self.pb, self.client
-        target_pos, target_rot = hand_pose[:3, 3], Rotation.from_matrix(hand_pose[:3, :3])
-        self._hand_pose(np.array(READY))
-        unbounded = pb.calculateInverseKinematics(self.robot, self.hand, target_pos.tolist(),
-                                                  quat_xyzw(hand_pose[:3, :3]).tolist(), maxNumIterations=50,
-                                                  physicsClientId=c)[:7]
-        seeds = ([] if hint is None else [hint]) + [np.array(READY), np.clip(unbounded, self.lower, self.upper)]
-        seeds += list(np.random.default_rng(0).uniform(self.lower, self.upper, (EXTRA_SEEDS, 7)))
-        for seed in seeds:
-            q = seed.copy()
-            for _ in range(iterations):
-                pos, rot = self._hand_pose(q)
-                error = np.concatenate([target_pos - pos, (target_rot * rot.inv()).as_rotvec()])
-                if np.linalg.norm(error[:3]) <= REACH_TOLERANCE / 5 and np.linalg.norm(error[3:]) <= REACH_ANGLE_TOLERANCE / 5:
-                    return q
-                lin, ang = pb.calculateJacobian(self.robot, self.hand, self._origin_in_com.tolist(), list(q) + [0.0, 0.0],
-                                                [0.0] * 9, [0.0] * 9, physicsClientId=c)
-                base = self.base_pose[:3, :3]  # pybullet gives the Jacobian in the robot's base frame
-                jac = np.vstack([base @ np.array(lin)[:, :7], base @ np.array(ang)[:, :7]])
-                step = jac.T @ np.linalg.solve(jac @ jac.T + damping ** 2 * np.eye(6), error)
-                q = np.clip(q + step, self.lower, self.upper)
-            pos, rot = self._hand_pose(q)
-            if (np.linalg.norm(pos - target_pos) <= REACH_TOLERANCE
-                    and (target_rot * rot.inv()).magnitude() <= REACH_ANGLE_TOLERANCE):
-                return q
-        return None
+    def solve(self, hand_poses: np.ndarray, groups: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(G, 4, 4) hand-link targets -> (joint angles (G, 7), ok (G,)): damped least squares on the
+        geometric Jacobian, clamped to the joint limits at every step, from every seed at once. A
+        target is solved by the first seed that converges; once one has, the other seeds of every
+        target in its group (``groups`` (G,) ints, default: each target alone) stop."""
+        g, s = len(hand_poses), len(self.seeds)
+        groups = np.repeat(np.arange(g) if groups is None else np.asarray(groups), s)
+        targets = np.repeat(hand_poses, s, axis=0)
+        q = np.tile(self.seeds, (g, 1))
+        active = np.ones(len(q), bool)
+        for _ in range(IK_ITERATIONS):
+            rows = np.flatnonzero(active)
+            if not len(rows):
+                break
+            error, jac = self._error(q[rows], targets[rows])
+            done = (np.linalg.norm(error[:, :3], axis=1) <= REACH_TOLERANCE / 5) & (np.linalg.norm(error[:, 3:], axis=1) <= REACH_ANGLE_TOLERANCE / 5)
+            active[np.isin(groups, groups[rows[done]])] = False
+            keep = active[rows]
+            rows, error, jac = rows[keep], error[keep], jac[keep]
+            system = jac @ jac.transpose(0, 2, 1) + IK_DAMPING ** 2 * np.eye(6)
+            step = (jac.transpose(0, 2, 1) @ np.linalg.solve(system, error[:, :, None]))[:, :, 0]
+            q[rows] = np.clip(q[rows] + step, self.lower, self.upper)
+        error, _ = self._error(q, targets)
+        ok = (np.linalg.norm(error[:, :3], axis=1) <= REACH_TOLERANCE) & (np.linalg.norm(error[:, 3:], axis=1) <= REACH_ANGLE_TOLERANCE)
+        ok, q = ok.reshape(g, s), q.reshape(g, s, 7)
+        first = np.argmax(ok, axis=1)
+        return q[np.arange(g), first], ok.any(axis=1)
 
-    def joint_solution(self, tcp_pose: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray | None, np.ndarray]:
+    def solutions(self, tcp_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(G, 4, 4) TCP poses -> (joint angles (G, 7), ok (G,), the TCP poses used: each grasp or,
+        where the solver reached only that, its half-turned twin)."""
+        g = len(tcp_poses)
+        twins = np.concatenate([tcp_poses, tcp_poses.copy()])
+        twins[g:, :3, :3] = tcp_poses[:, :3, :3] @ FLIP
+        hands = twins.copy()
+        hands[:, :3, 3] -= TCP_OFFSET * twins[:, :3, 2]
+        q, ok = self.solve(hands, np.tile(np.arange(g), 2))
+        use_twin = ~ok[:g] & ok[g:]
+        pick = np.where(use_twin, np.arange(g) + g, np.arange(g))
+        return q[pick], ok[pick], twins[pick]
+
+    def joint_solution(self, tcp_pose: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
         """(7 joint angles or None, the TCP pose actually used: ``tcp_pose`` or its half-turned twin)."""
-        for flip in (np.eye(3), FLIP):
-            pose = tcp_pose.copy()
-            pose[:3, :3] = tcp_pose[:3, :3] @ flip
-            hand = pose.copy()
-            hand[:3, 3] = pose[:3, 3] - TCP_OFFSET * pose[:3, 2]
-            q = self._solve(hand, hint)
-            if q is not None:
-                return q, pose
-        return None, tcp_pose
+        q, ok, used = self.solutions(np.asarray(tcp_pose, float)[None])
+        return (q[0] if ok[0] else None), used[0]
 
     def reachable(self, tcp_poses: np.ndarray) -> np.ndarray:
         """(G,) True where the arm reaches the TCP pose (or its half-turned twin)."""
-        return np.array([self.joint_solution(p)[0] is not None for p in tcp_poses], bool)
+        return self.solutions(np.asarray(tcp_poses, float))[1]
+
+
+def centres_of_mass(meshes) -> np.ndarray:
+    """(M, 3) centre of mass of each mesh (its convex hull's where the mesh is not closed), uniform density."""
+    return np.array([(m if m.is_watertight else m.convex_hull).center_mass for m in meshes]).reshape(-1, 3)
 
 
 def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_grasps: int = 20,
-         max_reach_checks: int = 40) -> list[Grasp]:
-    """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to skip)
-    and reachable by ``reach`` (or None to skip; only the best ``max_reach_checks`` collision-free
-    grasps are tried, an unreachable one costs tens of ms); a reachable twin replaces its grasp."""
+         max_reach_checks: int = 80, centres: dict[int, np.ndarray] | None = None) -> list[Grasp]:
+    """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to
+    skip) and reachable by ``reach`` (or None to skip; the best ``max_reach_checks`` collision-free
+    grasps are tried in one batch); a reachable twin replaces its grasp. With ``centres``
+    (object_id -> centre of mass (3,)), grasps are ordered by quality - COM_WEIGHT x distance."""
     from scenegrasp.grasping.analytic import collision_free
 
-    ordered = sorted(grasps, key=lambda g: -g.quality)
+    def score(g: Grasp) -> float:
+        centre = (centres or {}).get(g.object_id)
+        return g.quality - (0.0 if centre is None else COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - centre)))
+
+    for g in grasps:
+        g.score = score(g)
+    ordered = sorted(grasps, key=lambda g: -g.score)
     if scene is not None and ordered:
         free = collision_free(scene, np.array([g.pose for g in ordered]))
         ordered = [g for g, ok in zip(ordered, free) if ok]
-    if reach is None:
+    if reach is None or not ordered:
         return ordered[:max_grasps]
-    out, hint = [], None
-    for g in ordered[:max_reach_checks]:
-        q, pose = reach.joint_solution(g.pose, hint)
-        if q is not None:
-            hint = q
+    candidates = ordered[:max_reach_checks]
+    _, ok, used = reach.solutions(np.array([g.pose for g in candidates]))
+    out = []
+    for g, reached, pose in zip(candidates, ok, used):
+        if reached:
             g.pose = pose
             out.append(g)
-            if len(out) == max_grasps:
-                break
-    return out
+    return out[:max_grasps]

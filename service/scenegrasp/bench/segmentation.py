@@ -1,0 +1,109 @@
+"""How well perception.segment splits clutter into objects, against the simulator's true masks.
+
+Scenes: the paper's box protocol (6 objects drawn at random from the SPEC, dropped from a box),
+each seen by the real camera (Kinect model) at 45 and 90 deg. Per visible object (at least
+MIN_REGION_POINTS points): *correct* when one region holds at least COVERAGE of its points and
+is at least PURITY that object; *merged* when the region holding most of its points is less than
+MERGED_PURITY that object (it was fused with a neighbour). Euclidean clustering (open3d DBSCAN,
+the previous segmentation) is measured beside it on the same frames.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+from tqdm import tqdm
+
+from scenegrasp.objects import load_any, object_names
+from scenegrasp.perception import MIN_REGION_POINTS, _merge_nested, object_points, segment
+from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+from scenegrasp.sim.scenes import capture, clutter_scene
+
+PURITY, COVERAGE, MERGED_PURITY = 0.9, 0.7, 0.7
+ANGLES = (45.0, 90.0)
+DBSCAN_EPS, DBSCAN_MIN_POINTS = 0.012, 30  # m, points: the Euclidean clustering compared against
+
+
+def euclidean_segment(points: np.ndarray, viewpoint: np.ndarray) -> list[np.ndarray]:
+    """The comparison: DBSCAN clusters, nested footprints merged, small fragments dropped."""
+    labels = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)).cluster_dbscan(DBSCAN_EPS, DBSCAN_MIN_POINTS))
+    regions = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)] if labels.size else []
+    return [r for r in _merge_nested(points, regions) if len(r) >= MIN_REGION_POINTS]
+
+
+def score_frame(regions: list[np.ndarray], labels: np.ndarray) -> tuple[int, int, int]:
+    """(visible objects, correct, merged) for regions over points whose true object is ``labels`` (0: none)."""
+    ids, counts = np.unique(labels[labels > 0], return_counts=True)
+    visible = ids[counts >= MIN_REGION_POINTS]
+    correct = merged = 0
+    for obj in visible:
+        total = np.sum(labels == obj)
+        share = [(np.sum(labels[r] == obj), len(r)) for r in regions]
+        correct += any(n / total >= COVERAGE and n / size >= PURITY for n, size in share)
+        n, size = max(share, default=(0, 1))
+        merged += n > 0 and n / size < MERGED_PURITY
+    return len(visible), correct, merged
+
+
+def run(spec: str, scenes: int, out: Path, seed: int = 0) -> dict:
+    """Score both segmentations on ``scenes`` clutter scenes of ``spec`` objects; write metrics.json and examples.png."""
+    rng = np.random.default_rng(seed)
+    names = object_names(spec)
+    methods = {"convexity": segment, "euclidean": euclidean_segment}
+    totals = {m: np.zeros(3, int) for m in methods}
+    times = {m: [] for m in methods}
+    examples = []
+    for s in tqdm(range(scenes), desc="segmentation", unit="scene"):
+        objects = [o for o in (load_any(n) for n in rng.choice(names, min(6, len(names)), replace=False)) if o is not None]
+        world = clutter_scene(objects, seed + s, "box")
+        with DepthRenderer(world) as renderer:
+            for angle in ANGLES:
+                frame = capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng([seed, s, int(angle)]))
+                points, pixels = object_points(frame)
+                labels = frame.segmask[pixels[:, 0], pixels[:, 1]]
+                for name, method in methods.items():
+                    start = time.perf_counter()
+                    regions = method(points, frame.camera_pose[:3, 3])
+                    times[name].append(1e3 * (time.perf_counter() - start))
+                    totals[name] += score_frame(regions, labels)
+                    if s < 2 and angle == ANGLES[0]:
+                        examples.append((f"scene {s}, {name}", frame.depth.shape, pixels, regions, labels))
+    metrics = {"objects": spec, "scenes": scenes, "frames": scenes * len(ANGLES), "seed": seed,
+               "criteria": {"purity": PURITY, "coverage": COVERAGE, "merged_purity": MERGED_PURITY}}
+    for name, (visible, correct, merged) in totals.items():
+        metrics[name] = {"visible_objects": int(visible), "correct": round(correct / max(visible, 1), 3),
+                         "merged": round(merged / max(visible, 1), 3), "median_ms": round(float(np.median(times[name])), 1)}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    _draw(out / "examples.png", examples)
+    return metrics
+
+
+def _draw(path: Path, examples: list) -> None:
+    """One image per (scene, method) with every region in its own colour, beside the true objects."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    truth = [e for e in examples if e[0].endswith("convexity")]
+    fig, axes = plt.subplots(len(truth), 3, figsize=(12, 3.6 * len(truth)), squeeze=False)
+    colours = plt.get_cmap("tab20")
+    for row, (title, shape, pixels, _, labels) in enumerate(truth):
+        panels = [("truth", [np.flatnonzero(labels == k) for k in np.unique(labels) if k > 0])]
+        panels += [(e[0].split(", ")[1], e[3]) for e in examples if e[0].split(", ")[0] == title.split(", ")[0]]
+        for col, (name, regions) in enumerate(panels):
+            image = np.ones(shape + (3,))
+            for k, region in enumerate(regions):
+                image[pixels[region, 0], pixels[region, 1]] = colours(k % 20)[:3]
+            rows, cols = pixels[:, 0], pixels[:, 1]
+            axes[row, col].imshow(image[rows.min():rows.max() + 1, cols.min():cols.max() + 1])
+            axes[row, col].set_title(f"{title.split(', ')[0]}: {name} ({len(regions)} regions)")
+            axes[row, col].axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
