@@ -26,6 +26,7 @@ from scenegrasp.geometry import invert, transform_points
 
 SAMPLES = 10
 SMOOTHING_ITERATIONS = 5
+SURFACE_INSET = 0.5  # voxels the level-0.5 surface is moved inwards (see occupancy_mesh)
 
 
 @dataclass
@@ -43,7 +44,13 @@ class Completion:
 
 def occupancy_mesh(occupancy: np.ndarray, framing: Framing, camera_pose: np.ndarray, table_z: float = 0.0,
                    smooth: bool = True) -> trimesh.Trimesh | None:
-    """World-frame surface (level 0.5) of an occupancy grid (G, G, G) in [0, 1], or None if empty."""
+    """World-frame surface of an occupancy grid (G, G, G) in [0, 1], or None if empty.
+
+    The level-0.5 surface lies half a voxel outside the centres of the outermost occupied voxels,
+    but the training target marks every voxel the true surface passes through, so on average the
+    true surface runs through those centres: the mesh is moved SURFACE_INSET voxels inwards along
+    its normals (otherwise every completed object is one voxel, 2-4 mm, too wide, enough to push
+    a 7.5 cm apple past the 8 cm stroke)."""
     centres_world_z = transform_points(camera_pose, framing.centres())[:, 2].reshape(occupancy.shape)
     volume = np.where(centres_world_z >= table_z, occupancy, 0.0)
     if volume.max() < 0.5:
@@ -53,6 +60,7 @@ def occupancy_mesh(occupancy: np.ndarray, framing: Framing, camera_pose: np.ndar
     mesh = trimesh.Trimesh(transform_points(camera_pose, verts_cam), faces[:, ::-1], process=False)
     if smooth:
         trimesh.smoothing.filter_taubin(mesh, iterations=SMOOTHING_ITERATIONS)
+    mesh.vertices -= SURFACE_INSET * framing.voxel * mesh.vertex_normals
     mesh.vertices[:, 2] = np.maximum(mesh.vertices[:, 2], table_z)
     return mesh
 
