@@ -208,3 +208,15 @@ def test_policy_plans_grasps_on_a_box_seen_at_45_degrees():
     for g in result.grasps:
         assert is_rigid(g.pose) and np.allclose(g.pose[:3, 2], cam[:3, 2], atol=1e-6)
         assert np.linalg.norm(g.pose[:2, 3]) < 0.06 and 0 < g.width <= 0.08 and g.object_id == 1
+
+
+def test_policy_takes_the_deepest_near_best_depth():
+    from scenegrasp.grasping.policy import choose_depth_and_angle
+
+    prob = np.zeros((3, 2, 1, 2))  # 3 depths (shallow first), 2 angles, a 1 x 2 grid of cells
+    prob[:, 0, 0, 0] = [0.97, 0.94, 0.60]  # cell 0: the middle depth is within 0.05 of the best
+    prob[:, 1, 0, 0] = [0.10, 0.20, 0.93]  # the deepest (angle 1) is not: 0.93 < 0.97 - 0.035
+    prob[:, 1, 0, 1] = [0.99, 0.50, 0.40]  # cell 1: only the shallowest is good
+    depth, angle, quality = choose_depth_and_angle(prob, tolerance=0.035)
+    assert depth.tolist() == [[1, 0]] and angle.tolist() == [[0, 1]]
+    assert np.allclose(quality, [[0.94, 0.99]])

@@ -5,8 +5,10 @@ For each object of the mask (or for the whole valid image when there is no mask)
    metric image (image_grasps.PIXEL_SIZE at the object's median depth);
 2. tile the grasp depth: DEPTH_BINS depths every DEPTH_STEP from just past the object's nearest
    point, and run the network once over the stack (every angle bin at every crop position);
-3. keep, per crop position, its best depth and angle, only where the grasp centre lies on the
-   object; non-maximum suppression (NMS_RADIUS) and the top-k of what remains;
+3. keep, per crop position, the deepest depth whose quality is within DEPTH_TOLERANCE of its
+   best (the analytic label saturates, so equally rated depths differ only in how much of the
+   pads holds the object: the shallowest pinches its top edge and lets go when lifted) and
+   that depth's best angle, only where the grasp centre lies on the object; non-maximum suppression (NMS_RADIUS) and the top-k of what remains;
 4. turn each into a 6-DoF grasp in the world (approach along the optical axis, DESIGN TCP
    frame), with the jaw opening read off the depth profile along the closing axis.
 """
@@ -30,6 +32,7 @@ from scenegrasp.sim.camera import Intrinsics
 DEPTH_BINS = 8
 DEPTH_STEP = 0.01  # m
 FIRST_DEPTH = 0.005  # m past the object's nearest point
+DEPTH_TOLERANCE = 0.05  # quality below a cell's best within which a deeper grasp is preferred
 NMS_RADIUS = 0.02  # m between kept grasp centres
 WIDTH_MARGIN = 0.01  # m added to the measured object width for the pre-grasp opening
 
@@ -87,8 +90,7 @@ class GraspPolicy:
             x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
             prob = torch.sigmoid(self.net(x)).cpu().numpy()  # (D, A, H', W')
         t2 = time.perf_counter()
-        d_best, a_best = np.unravel_index(prob.reshape(-1, prob.shape[2], prob.shape[3]).argmax(axis=0), prob.shape[:2])
-        q = prob.max(axis=(0, 1))
+        d_best, a_best, q = choose_depth_and_angle(prob)
         iy, ix = np.indices(q.shape)
         u, v = ix * STRIDE + CENTRE, iy * STRIDE + CENTRE
         q = np.where(on_object[np.round(v).astype(int), np.round(u).astype(int)] > 0.5, q, 0.0)
@@ -104,6 +106,17 @@ class GraspPolicy:
         timings["network"] += t2 - t1
         timings["select"] += time.perf_counter() - t2
         return out
+
+
+def choose_depth_and_angle(prob: np.ndarray, tolerance: float = DEPTH_TOLERANCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per cell of ``prob`` (D depths, shallow first, x A angles x H' x W'): (depth index, angle
+    index, quality), each (H', W'): the deepest depth whose best angle is within ``tolerance`` of
+    the cell's best, and that depth's best angle."""
+    per_depth = prob.max(axis=1)
+    near_best = per_depth >= per_depth.max(axis=0) - tolerance
+    depth = len(prob) - 1 - np.argmax(near_best[::-1], axis=0)
+    iy, ix = np.indices(depth.shape)
+    return depth, prob[depth, :, iy, ix].argmax(axis=-1), per_depth[depth, iy, ix]
 
 
 def _jaw_opening(image: np.ndarray, u: float, v: float, angle: float, depth: float) -> float:
