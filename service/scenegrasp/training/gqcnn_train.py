@@ -122,10 +122,10 @@ def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, repor
     torch.set_num_threads(config.threads)
     rng = np.random.default_rng(config.seed)
     data = _load(config.data)
-    n_train_objects = len(data["names"])
+    n_train_objects = len(np.unique(data["names"]))  # datasets of the same objects (top + all views) count them once
     if config.val_data:
         val = _load(config.val_data)
-        n_val_objects = len(val["names"])
+        n_val_objects = len(np.unique(val["names"]))
         data = {k: v for k, v in data.items() if k != "names"}
     else:
         data, val = _split_by_object(data)
@@ -204,6 +204,8 @@ def write_card_markdown(card: dict, path: Path) -> None:
              f"{card['minutes']} min on {card['machine']}.",
              f"- Validation objects (best epoch {v.get('epoch')}): balanced accuracy {v.get('balanced_accuracy', float('nan')):.3f}, "
              f"precision {v.get('precision', float('nan')):.3f}, recall {v.get('recall', float('nan')):.3f}, AP {v.get('ap', float('nan')):.3f}."]
+    if card.get("note"):
+        lines.append(f"- Note: {card['note']}")
     if t:
         lines.append(f"- Test, YCB `{t['objects']}` ({t['views']} views, {t['views_per_object']} per object, seed {t['seed']}, "
                      f"{t['n']:,} grasps): balanced accuracy {t['balanced_accuracy']:.3f}, precision {t['precision']:.3f}, "
