@@ -210,6 +210,24 @@ def test_policy_plans_grasps_on_a_box_seen_at_45_degrees():
         assert np.linalg.norm(g.pose[:2, 3]) < 0.06 and 0 < g.width <= 0.08 and g.object_id == 1
 
 
+@pytest.mark.parametrize("elevation", [27, 45])
+def test_policy_grasps_are_not_in_the_air_above_a_low_box(elevation):
+    """Seen from the side, a low box's far top face lies well behind its nearest point: depths in
+    front of the surface at a grasp's centre would put the TCP in the air above it."""
+    if not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+        pytest.skip("model 'top' not shipped")
+    from scenegrasp.grasping.policy import GraspPolicy
+
+    box = trimesh.creation.box(extents=(0.18, 0.09, 0.04))
+    box.apply_translation([0, 0, 0.02])
+    scene = analytic.SceneGeometry([box])
+    scene.raycaster.add_triangles(table_triangles())
+    cam = camera_on_sphere(np.array([0, 0, 0.02]), 0.6, np.deg2rad(elevation), 0.3)
+    depth, ids = raycast_depth(scene.raycaster, cam, KINECT)
+    result = GraspPolicy("top").plan(depth, KINECT, cam, (ids == scene.geometry_ids[0]).astype(np.int32), top_k=30)
+    assert result.grasps and max(g.pose[2, 3] for g in result.grasps) < 0.04 + 0.005
+
+
 def test_policy_takes_the_deepest_near_best_depth():
     from scenegrasp.grasping.policy import choose_depth_and_angle
 

@@ -5,6 +5,9 @@ For each object of the mask (or for the whole valid image when there is no mask)
    metric image (image_grasps.PIXEL_SIZE at the object's median depth);
 2. tile the grasp depth: DEPTH_BINS depths every DEPTH_STEP from just past the object's nearest
    point, and run the network once over the stack (every angle bin at every crop position);
+   depths in front of the surface seen at a crop's centre are ruled out (the TCP, between the
+   pads, would be in the air: seen from the side, a low box's far top face lies well behind its
+   nearest point, and the network rated grasps in the air above it near 0.5);
 3. keep, per crop position, the deepest depth whose quality is within DEPTH_TOLERANCE of its
    best (the analytic label saturates, so equally rated depths differ only in how much of the
    pads holds the object: the shallowest pinches its top edge and lets go when lifted) and
@@ -90,9 +93,11 @@ class GraspPolicy:
             x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
             prob = torch.sigmoid(self.net(x)).cpu().numpy()  # (D, A, H', W')
         t2 = time.perf_counter()
-        d_best, a_best, q = choose_depth_and_angle(prob)
-        iy, ix = np.indices(q.shape)
+        iy, ix = np.indices(prob.shape[2:])
         u, v = ix * STRIDE + CENTRE, iy * STRIDE + CENTRE
+        surface = image[np.round(v).astype(int), np.round(u).astype(int)]  # (H', W') depth seen at each cell's centre
+        prob = np.where(depths[:, None, None, None] >= surface, prob, 0.0)  # the TCP at or behind that surface
+        d_best, a_best, q = choose_depth_and_angle(prob)
         q = np.where(on_object[np.round(v).astype(int), np.round(u).astype(int)] > 0.5, q, 0.0)
         radius = max(int(round(NMS_RADIUS / PIXEL_SIZE / STRIDE)), 1)
         peaks = (q > 0) & (q >= ndimage.maximum_filter(q, size=2 * radius + 1, mode="constant"))
