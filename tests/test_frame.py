@@ -106,3 +106,14 @@ def test_segmentation_splits_touching_objects_but_not_a_box():
     box = trimesh.creation.box(extents=(0.08, 0.05, 0.06))
     box.apply_translation([0, 0, 0.03])
     assert len(segment(_visible_surface(box, viewpoint), viewpoint)) == 1
+
+
+def test_segmentation_score_counts_correct_and_fused_objects():
+    from scenegrasp.bench.segmentation import score_frame
+
+    labels = np.repeat([1, 2, 3, 0], 100)  # three objects of 100 points and 100 points of nothing
+    split = [np.arange(0, 100), np.arange(100, 200), np.arange(200, 300)]
+    assert score_frame(split, labels) == (3, 3, 0)
+    fused = [np.arange(0, 200), np.arange(200, 300)]  # objects 1 and 2 in one region
+    assert score_frame(fused, labels) == (3, 1, 2)
+    assert score_frame([], labels) == (3, 0, 0)

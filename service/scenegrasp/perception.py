@@ -4,12 +4,16 @@ known camera pose, and segment the remaining points into objects.
 Segmentation splits the cloud where neighbouring surface patches meet in a concave crease and
 keeps convex and smooth connections (the local-convexity criterion of Stein et al., "Object
 Partitioning using Local Convexity", CVPR 2014): two convex objects that touch meet in a
-concave crease, while a box's edge is convex and a banana's inner side is smooth. On a 4 mm
-voxel grid of the points: normals (open3d, oriented towards the camera), then an edge between
-voxels closer than EDGE_RADIUS unless (n_j - n_i) . (p_j - p_i) / |p_j - p_i| < -CONCAVITY
-(concave), then connected components (scipy). Regions nested in another's footprint on the
-table are merged (a mug's floor seen through its opening), fragments under MIN_REGION_POINTS
-dropped. Written here because open3d has Euclidean clustering (DBSCAN, which merges touching
+concave crease, while a box's edge is convex and a banana's inner side is smooth. On a VOXEL
+grid of the points: normals (open3d, oriented towards the camera); supervoxels (k-means on
+position and normal from a SEED_SPACING grid); an edge between two touching supervoxels when
+their mean normals differ by less than SMOOTH_ANGLE, or when their connection is convex,
+(n_j - n_i) . (c_j - c_i) / |c_j - c_i| >= -CONCAVITY for mean normals n and centroids c, and at
+most MAX_CONCAVE_SHARE of the voxel pairs along their boundary are concave (one patch that
+straddles a crease would otherwise join two objects); then connected components (scipy).
+Regions nested in another's footprint on the table are merged (a mug's floor seen through its
+opening), fragments under MIN_REGION_POINTS dropped. The thresholds were chosen on clutter
+scenes of validation objects (bench/segmentation.py), never on YCB. Written here because open3d has Euclidean clustering (DBSCAN, which merges touching
 objects) but no convexity-based segmentation, and PCL's LCCP has no maintained Python binding.
 """
 

@@ -65,13 +65,14 @@ def run(spec: str, scenes: int, out: Path, seed: int = 0) -> dict:
                 frame = capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng([seed, s, int(angle)]))
                 points, pixels = object_points(frame)
                 labels = frame.segmask[pixels[:, 0], pixels[:, 1]]
+                found = {"truth": [np.flatnonzero(labels == k) for k in np.unique(labels) if k > 0]}
                 for name, method in methods.items():
                     start = time.perf_counter()
-                    regions = method(points, frame.camera_pose[:3, 3])
+                    found[name] = method(points, frame.camera_pose[:3, 3])
                     times[name].append(1e3 * (time.perf_counter() - start))
-                    totals[name] += score_frame(regions, labels)
-                    if s < 2 and angle == ANGLES[0]:
-                        examples.append((f"scene {s}, {name}", frame.depth.shape, pixels, regions, labels))
+                    totals[name] += score_frame(found[name], labels)
+                if s < 2 and angle == ANGLES[0]:
+                    examples.append((s, frame.depth.shape, pixels, found))
     metrics = {"objects": spec, "scenes": scenes, "frames": scenes * len(ANGLES), "seed": seed,
                "criteria": {"purity": PURITY, "coverage": COVERAGE, "merged_purity": MERGED_PURITY}}
     for name, (visible, correct, merged) in totals.items():
@@ -84,25 +85,22 @@ def run(spec: str, scenes: int, out: Path, seed: int = 0) -> dict:
 
 
 def _draw(path: Path, examples: list) -> None:
-    """One image per (scene, method) with every region in its own colour, beside the true objects."""
+    """One row per example scene: the true objects and each method's regions, one colour each."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    truth = [e for e in examples if e[0].endswith("convexity")]
-    fig, axes = plt.subplots(len(truth), 3, figsize=(12, 3.6 * len(truth)), squeeze=False)
+    fig, axes = plt.subplots(len(examples), 3, figsize=(12, 3.6 * len(examples)), squeeze=False)
     colours = plt.get_cmap("tab20")
-    for row, (title, shape, pixels, _, labels) in enumerate(truth):
-        panels = [("truth", [np.flatnonzero(labels == k) for k in np.unique(labels) if k > 0])]
-        panels += [(e[0].split(", ")[1], e[3]) for e in examples if e[0].split(", ")[0] == title.split(", ")[0]]
-        for col, (name, regions) in enumerate(panels):
+    for row, (scene, shape, pixels, found) in enumerate(examples):
+        rows, cols = pixels[:, 0], pixels[:, 1]
+        for col, (name, regions) in enumerate(found.items()):
             image = np.ones(shape + (3,))
             for k, region in enumerate(regions):
-                image[pixels[region, 0], pixels[region, 1]] = colours(k % 20)[:3]
-            rows, cols = pixels[:, 0], pixels[:, 1]
+                image[rows[region], cols[region]] = colours(k % 20)[:3]
             axes[row, col].imshow(image[rows.min():rows.max() + 1, cols.min():cols.max() + 1])
-            axes[row, col].set_title(f"{title.split(', ')[0]}: {name} ({len(regions)} regions)")
+            axes[row, col].set_title(f"scene {scene}: {name} ({len(regions)} regions)")
             axes[row, col].axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=80)

@@ -11,7 +11,8 @@ For each object of the mask (or for the whole valid image when there is no mask)
 3. keep, per crop position, the deepest depth whose quality is within DEPTH_TOLERANCE of its
    best (the analytic label saturates, so equally rated depths differ only in how much of the
    pads holds the object: the shallowest pinches its top edge and lets go when lifted) and
-   that depth's best angle, only where the grasp centre lies on the object; non-maximum suppression (NMS_RADIUS) and the top-k of what remains;
+   that depth's best angle, only where the grasp centre lies on the object; non-maximum
+   suppression (NMS_RADIUS) and the top-k of what remains;
 4. turn each into a 6-DoF grasp in the world (approach along the optical axis, DESIGN TCP
    frame), with the jaw opening read off the depth profile along the closing axis.
 """
