@@ -1,6 +1,6 @@
 """What both front doors share: the warm pipeline, one inference worker, readiness and metrics.
 
-The pipeline runs on one worker thread: torch and the grasp ranking's pybullet client are not
+The pipeline runs on one worker thread: the warm models (torch, open3d and fcl scenes) are not
 meant to be driven from several threads at once, and two CPU-bound plans in parallel on two
 cores only slow each other down. Requests queue for it; neither the asyncio event loop nor the
 gRPC threads ever run a plan themselves. Each answer depends only on its request (the request's
