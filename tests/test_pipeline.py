@@ -44,9 +44,7 @@ def test_rendered_views_see_each_mesh_under_its_own_mask():
 
 @pytest.fixture(scope="module")
 def reach():
-    r = PandaReach()
-    yield r
-    r.close()
+    return PandaReach()
 
 
 def test_panda_reach_inside_and_outside_its_workspace(reach):

@@ -108,8 +108,6 @@ class PlannerService:
 
     def close(self) -> None:
         self._worker.shutdown(wait=False, cancel_futures=True)
-        if self.pipeline is not None and self.pipeline.reach is not None:
-            self.pipeline.reach.close()
 
 
 def warmup_frame():

@@ -69,7 +69,8 @@ class PandaReach:
 
     def __init__(self, base_pose: np.ndarray = DEFAULT_BASE, urdf: str | None = None, tip: str = "panda_hand"):
         self.base_pose = np.asarray(base_pose, float)
-        joints = {j.find("child").get("link"): j for j in ET.parse(urdf or panda_urdf()).getroot().iter("joint")}
+        urdf = urdf or panda_urdf()
+        joints = {j.find("child").get("link"): j for j in ET.parse(urdf).getroot().iter("joint")}
         chain, link = [], tip
         while link in joints:  # walk from the tip to the root
             chain.append(joints[link])
@@ -83,9 +84,6 @@ class PandaReach:
         if len(self.lower) != 7 or any(np.abs(_axis(j) - [0, 0, 1]).max() > 0 for j, r in zip(chain, self.revolute) if r):
             raise ValueError(f"{urdf}: expected 7 revolute joints about their z axes up to {tip!r}")
         self.seeds = np.vstack([READY, np.random.default_rng(0).uniform(self.lower, self.upper, (RANDOM_SEEDS, 7))])
-
-    def close(self) -> None:
-        """Nothing to release (kept for callers that used the pybullet-backed version)."""
 
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(N, 7) joint angles -> (hand poses (N, 4, 4), joint positions (N, 7, 3), joint axes (N, 7, 3)) in the world."""
