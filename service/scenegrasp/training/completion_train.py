@@ -16,7 +16,6 @@ table), a common geometric completion.
 from __future__ import annotations
 
 import json
-import platform
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -32,7 +31,7 @@ from scenegrasp.completion import network
 from scenegrasp.completion.complete import occupancy_mesh
 from scenegrasp.completion.voxel import Framing
 from scenegrasp.geometry import transform_points
-from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step
+from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step, provenance
 from scenegrasp.training.completion_data import CompletionDataConfig, generate, load_pairs, unpack
 
 CHAMFER_SAMPLES = 2000
@@ -123,11 +122,10 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
     report = report or out
     report.mkdir(parents=True, exist_ok=True)
     _plot_history(history, report / f"{name}_loss.png", name)
-    card = {"name": name, "command": " ".join(["scenegrasp"] + sys.argv[1:]) if sys.argv[0].endswith("scenegrasp") else "",
+    card = {"name": name, **provenance(config.threads),
             "config": asdict(config), "train_pairs": int(len(data["inputs"])), "train_objects": int(len(data["names"])),
             "val_pairs": int(len(val["inputs"])), "val_objects": int(len(val["names"])),
             "parameters": int(sum(p.numel() for p in model.parameters())), "steps": step, "minutes": round(minutes, 1),
-            "machine": f"{platform.processor() or platform.machine()}, {config.threads} threads, torch {torch.__version__}",
             "validation": best, "history": history}
     network.save(model, out / f"{name}.pt", card)
     write_card_markdown(json.loads((out / f"{name}.json").read_text()), out / f"{name}.md")

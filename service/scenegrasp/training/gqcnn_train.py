@@ -12,7 +12,6 @@ kept. Test objects (YCB) are only ever seen by ``evaluate_objects``.
 from __future__ import annotations
 
 import json
-import platform
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -25,7 +24,7 @@ from tqdm import tqdm
 
 from scenegrasp.grasping import fcgqcnn
 from scenegrasp.grasping.image_grasps import CROP, angle_bins, bin_angles
-from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step
+from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step, provenance
 from scenegrasp.training.gqcnn_data import DatagenConfig, generate, load_shards
 
 
@@ -180,11 +179,10 @@ def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, repor
     report.mkdir(parents=True, exist_ok=True)
     plot_losses(history, report / f"gqcnn_{name}_loss.png", name)
     plot_crops(model, val, report / f"gqcnn_{name}_val_crops.png")
-    card = {"name": name, "command": " ".join(["scenegrasp"] + sys.argv[1:]) if sys.argv[0].endswith("scenegrasp") else "",
+    card = {"name": name, **provenance(config.threads),
             "config": asdict(config), "train_objects": n_train_objects, "val_objects": n_val_objects,
             "train_grasps": int(len(crops)), "train_positive_fraction": round(float(labels.mean()), 3),
             "val_grasps": int(len(val_labels)), "steps": step, "minutes": round(minutes, 1),
-            "machine": f"{platform.processor() or platform.machine()}, {config.threads} threads, torch {torch.__version__}",
             "validation": best, "history": history}
     fcgqcnn.save(model, out / f"gqcnn_{name}.pt", card)
     write_card_markdown(json.loads((out / f"gqcnn_{name}.json").read_text()), out / f"gqcnn_{name}.md")

@@ -1,8 +1,10 @@
-"""What both networks' training loops share: the optimiser step, the logged running loss, and
-denormal flushing for the duration of a run."""
+"""What both networks' training loops share: the optimiser step, the logged running loss,
+denormal flushing for the duration of a run, and the model card's provenance."""
 
 from __future__ import annotations
 
+import platform
+import sys
 from contextlib import contextmanager
 
 import numpy as np
@@ -41,3 +43,9 @@ class LossLog:
             self.history["train_loss"].append(mean)
             bar.set_postfix(loss=f"{mean:.4f}")
             self.running = []
+
+
+def provenance(threads: int) -> dict[str, str]:
+    """The model card's ``command`` (this run's command line, when run as ``scenegrasp``) and ``machine``."""
+    return {"command": " ".join(["scenegrasp"] + sys.argv[1:]) if sys.argv[0].endswith("scenegrasp") else "",
+            "machine": f"{platform.processor() or platform.machine()}, {threads} threads, torch {torch.__version__}"}
