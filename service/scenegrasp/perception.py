@@ -100,12 +100,19 @@ def _cell_keys(points: np.ndarray, size: float) -> np.ndarray:
     return (cells[:, 0] << 40) | (cells[:, 1] << 20) | cells[:, 2]
 
 
+def _label_means(values: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n, D) mean of the rows of ``values`` (N, D) carrying each label 0..n-1 (zeros where none
+    does) and (n,) how many carry it."""
+    sums = np.zeros((n, values.shape[1]))
+    np.add.at(sums, labels, values)
+    counts = np.bincount(labels, minlength=n)
+    return sums / np.maximum(counts, 1)[:, None], counts
+
+
 def _voxels(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) mean point of each occupied VOXEL cell and (N,) the cell of every point."""
-    _, cell, counts = np.unique(_cell_keys(points, VOXEL), return_inverse=True, return_counts=True)
-    centres = np.zeros((len(counts), 3))
-    np.add.at(centres, cell, points)
-    return centres / counts[:, None], cell
+    keys, cell = np.unique(_cell_keys(points, VOXEL), return_inverse=True)
+    return _label_means(points, cell, len(keys))[0], cell
 
 
 def _supervoxels(centres: np.ndarray, normals: np.ndarray, iterations: int = 4) -> np.ndarray:
@@ -115,11 +122,8 @@ def _supervoxels(centres: np.ndarray, normals: np.ndarray, iterations: int = 4) 
     _, first = np.unique(_cell_keys(centres, SEED_SPACING), return_index=True)
     seeds = features[first]
     for _ in range(iterations):
-        label = cKDTree(seeds).query(features)[1]
-        counts = np.bincount(label, minlength=len(seeds))
-        sums = np.zeros_like(seeds)
-        np.add.at(sums, label, features)
-        seeds = sums[counts > 0] / counts[counts > 0, None]
+        means, counts = _label_means(features, cKDTree(seeds).query(features)[1], len(seeds))
+        seeds = means[counts > 0]
     return cKDTree(seeds).query(features)[1]
 
 
@@ -139,22 +143,19 @@ def convex_components(points: np.ndarray, viewpoint: np.ndarray, concavity: floa
     cloud.orient_normals_towards_camera_location(np.asarray(viewpoint, float))
     normals = np.asarray(cloud.normals)
     patch = _supervoxels(centres, normals)
-    count = np.bincount(patch)
-    middle = np.zeros((len(count), 3))
-    np.add.at(middle, patch, centres)
-    middle /= np.maximum(count, 1)[:, None]
-    normal = np.zeros((len(count), 3))
-    np.add.at(normal, patch, normals)
+    n = patch.max() + 1
+    middle = _label_means(centres, patch, n)[0]
+    normal = _label_means(normals, patch, n)[0]
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     touching = cKDTree(centres).query_pairs(EDGE_RADIUS, output_type="ndarray")
     touching = touching[patch[touching[:, 0]] != patch[touching[:, 1]]]
-    keys, boundary = np.unique(np.sort(patch[touching], axis=1) @ np.array([len(count), 1]), return_inverse=True)
-    pairs = np.stack([keys // len(count), keys % len(count)], axis=1)
+    keys, boundary = np.unique(np.sort(patch[touching], axis=1) @ np.array([n, 1]), return_inverse=True)
+    pairs = np.stack([keys // n, keys % n], axis=1)
     concave_share = np.bincount(boundary, _convexity(centres, normals, touching) < -VOXEL_CONCAVITY) / np.bincount(boundary)
     smooth = np.sum(normal[pairs[:, 0]] * normal[pairs[:, 1]], axis=1) >= np.cos(SMOOTH_ANGLE)
     convex = (_convexity(middle, normal, pairs) >= -concavity) & (concave_share <= MAX_CONCAVE_SHARE)
     keep = pairs[smooth | convex]
-    graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(len(count),) * 2)
+    graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(n,) * 2)
     _, labels = connected_components(graph, directed=False)
     return labels[patch[cell]]
 
