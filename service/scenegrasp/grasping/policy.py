@@ -96,10 +96,11 @@ class GraspPolicy:
         t2 = time.perf_counter()
         iy, ix = np.indices(prob.shape[2:])
         u, v = ix * STRIDE + CENTRE, iy * STRIDE + CENTRE
-        surface = image[np.round(v).astype(int), np.round(u).astype(int)]  # (H', W') depth seen at each cell's centre
+        centre = np.round(v).astype(int), np.round(u).astype(int)  # each cell's centre pixel in the metric image
+        surface = image[centre]  # (H', W') depth seen there
         prob = np.where(depths[:, None, None, None] >= surface, prob, 0.0)  # the TCP at or behind that surface
         d_best, a_best, q = choose_depth_and_angle(prob)
-        q = np.where(on_object[np.round(v).astype(int), np.round(u).astype(int)] > 0.5, q, 0.0)
+        q = np.where(on_object[centre] > 0.5, q, 0.0)
         radius = max(int(round(NMS_RADIUS / PIXEL_SIZE / STRIDE)), 1)
         peaks = (q > 0) & (q >= ndimage.maximum_filter(q, size=2 * radius + 1, mode="constant"))
         order = np.argsort(-q[peaks])[:top_k]
