@@ -238,3 +238,19 @@ def test_policy_takes_the_deepest_near_best_depth():
     depth, angle, quality = choose_depth_and_angle(prob, tolerance=0.035)
     assert depth.tolist() == [[1, 0]] and angle.tolist() == [[0, 1]]
     assert np.allclose(quality, [[0.94, 0.99]])
+
+
+def test_greedy_nms_keeps_spaced_cells_on_one_smooth_hill():
+    """One smooth quality hill (an apple's top) yields several grasps, best first, each at least
+    the radius from the ones kept before (local maxima alone would keep only the summit)."""
+    from scenegrasp.grasping.policy import greedy_nms
+
+    iy, ix = np.indices((9, 9))
+    q = np.exp(-((iy - 4) ** 2 + (ix - 4) ** 2) / 20.0)
+    q[0, :] = 0.0  # never kept, however far from the others
+    rows, cols = greedy_nms(q, radius=2.0, top_k=6)
+    assert len(rows) == 6 and (rows[0], cols[0]) == (4, 4)
+    assert np.all(np.diff(q[rows, cols]) <= 0) and np.all(rows > 0)
+    gaps = np.hypot(rows[:, None] - rows[None], cols[:, None] - cols[None]) + 99 * np.eye(6)
+    assert gaps.min() >= 2.0
+    assert len(greedy_nms(q, radius=2.0, top_k=100)[0]) < (q > 0).sum()

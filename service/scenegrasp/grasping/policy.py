@@ -11,8 +11,10 @@ For each object of the mask (or for the whole valid image when there is no mask)
 3. keep, per crop position, the deepest depth whose quality is within DEPTH_TOLERANCE of its
    best (the analytic label saturates, so equally rated depths differ only in how much of the
    pads holds the object: the shallowest pinches its top edge and lets go when lifted) and
-   that depth's best angle, only where the grasp centre lies on the object; non-maximum
-   suppression (NMS_RADIUS) and the top-k of what remains;
+   that depth's best angle, only where the grasp centre lies on the object; greedy non-maximum
+   suppression (best first, each kept cell at least NMS_RADIUS from those kept before) and the
+   top-k of what remains. Local maxima alone would keep one grasp per smooth quality hill (one
+   per apple or box top), and ranking would have nothing to fall back on when that one collides;
 4. turn each into a 6-DoF grasp in the world (approach along the optical axis, DESIGN TCP
    frame), with the jaw opening read off the depth profile along the closing axis.
 """
@@ -24,7 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from scipy import ndimage
 
 from scenegrasp.grasping import fcgqcnn
 from scenegrasp.grasping.grasp import Grasp
@@ -101,10 +102,7 @@ class GraspPolicy:
         prob = np.where(depths[:, None, None, None] >= surface, prob, 0.0)  # the TCP at or behind that surface
         d_best, a_best, q = choose_depth_and_angle(prob)
         q = np.where(on_object[centre] > 0.5, q, 0.0)
-        radius = max(int(round(NMS_RADIUS / PIXEL_SIZE / STRIDE)), 1)
-        peaks = (q > 0) & (q >= ndimage.maximum_filter(q, size=2 * radius + 1, mode="constant"))
-        order = np.argsort(-q[peaks])[:top_k]
-        sel = tuple(a[peaks][order] for a in (iy, ix))
+        sel = greedy_nms(q, NMS_RADIUS / PIXEL_SIZE / STRIDE, top_k)
         angles, gdepths = bin_angles()[a_best[sel]], depths[d_best[sel]]
         poses = image_grasp_poses(u[sel], v[sel], angles, gdepths, metric, camera_pose)
         widths = [_jaw_opening(image, u[sel][k], v[sel][k], angles[k], gdepths[k]) for k in range(len(angles))]
@@ -124,6 +122,19 @@ def choose_depth_and_angle(prob: np.ndarray, tolerance: float = DEPTH_TOLERANCE)
     depth = len(prob) - 1 - np.argmax(near_best[::-1], axis=0)
     iy, ix = np.indices(depth.shape)
     return depth, prob[depth, :, iy, ix].argmax(axis=-1), per_depth[depth, iy, ix]
+
+
+def greedy_nms(q: np.ndarray, radius: float, top_k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of up to ``top_k`` cells of ``q`` (H', W'), best first, with q > 0, each at
+    least ``radius`` cells from every cell kept before it."""
+    rows, cols = np.unravel_index(np.argsort(-q, axis=None, kind="stable"), q.shape)
+    kept: list[int] = []
+    for k in range(len(rows)):
+        if len(kept) == top_k or q[rows[k], cols[k]] <= 0:
+            break
+        if all((rows[k] - rows[j]) ** 2 + (cols[k] - cols[j]) ** 2 >= radius ** 2 for j in kept):
+            kept.append(k)
+    return rows[kept], cols[kept]
 
 
 def _jaw_opening(image: np.ndarray, u: float, v: float, angle: float, depth: float) -> float:
