@@ -2,10 +2,12 @@
 
 1. frame the observed points in the camera-aligned grid (voxel.py) and voxelize them;
 2. T Monte-Carlo dropout passes of the network: mean occupancy and per-voxel variance;
-3. merge the mean with the observed voxels (what was seen is occupied), drop voxels below the
-   table, marching cubes (scikit-image) at 0.5 on the zero-padded grid, a light Taubin smoothing
-   (trimesh; it does not shrink the shape as Laplacian smoothing would), back to the world frame
-   and clamped at the table top;
+3. drop voxels below the table from the mean (not merged with the observed voxels: the network
+   has them as input and reproduces the seen surface, while forcing them occupied keeps every
+   sensor outlier: a 1.9 cm marker seen from above came out 2.9 cm tall; on the val objects the
+   merge cost 0.014 IoU and 0.17 mm Chamfer), marching cubes (scikit-image) at 0.5 on the
+   zero-padded grid, a light Taubin smoothing (trimesh; it does not shrink the shape as
+   Laplacian smoothing would), back to the world frame and clamped at the table top;
 4. on request, one mesh per Monte-Carlo sample (for uncertainty-aware grasp ranking).
 Collision shapes for MuJoCo: ``collision_pieces`` (the world's coacd convex decomposition).
 """
@@ -84,11 +86,11 @@ class ShapeCompleter:
         probs = self.net.mc_samples(x, self.samples).cpu().numpy()
         t2 = time.perf_counter()
         mean, variance = probs.mean(axis=0), probs.var(axis=0)
-        mesh = occupancy_mesh(np.maximum(mean, observed), framing, camera_pose, table_z)
+        mesh = occupancy_mesh(mean, framing, camera_pose, table_z)
         t3 = time.perf_counter()
         out = Completion(mesh, mean, variance, framing)
         if sample_meshes:
-            out.sample_meshes = [m for m in (occupancy_mesh(np.maximum(p, observed), framing, camera_pose, table_z)
+            out.sample_meshes = [m for m in (occupancy_mesh(p, framing, camera_pose, table_z)
                                              for p in probs) if m is not None]
         out.timings_ms = {"voxelize": 1e3 * (t1 - t0), "network": 1e3 * (t2 - t1), "mesh": 1e3 * (t3 - t2)}
         return out

@@ -5,7 +5,7 @@ about the camera's vertical plane (x -> -x: a mirrored scene is a real scene); t
 best validation IoU (OBJECTS.md ``val`` objects) is kept.
 
 Evaluation, on objects never trained on: each view is completed by the network (T MC samples,
-mean thresholded at 0.5, merged with the observed voxels) and compared with the object's
+mean thresholded at 0.5, as the service meshes it) and compared with the object's
 solid in the same grid (IoU) and with its surface in the world (Chamfer distance: the mean of
 both directed mean nearest-neighbour distances between 2000 surface samples, in mm), beside
 ``observed`` (the observed voxels / points alone) and ``baseline``: the convex hull of the
@@ -216,7 +216,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             observed = unpack(data["inputs"][i:i + 1], model.grid)[0]
             target = unpack(data["targets"][i:i + 1], model.grid)[0]
             mean = model.mc_samples(torch.from_numpy(observed.astype(np.float32))[None, None], samples).mean(dim=0).numpy()
-            pred = np.maximum(mean >= 0.5, observed)
+            pred = mean >= 0.5
             gt_mesh = obj.mesh.copy()
             gt_mesh.apply_transform(data["object_poses"][i])
             gt = _surface(gt_mesh, rng)
@@ -224,7 +224,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             observed_points = centres_world[observed.ravel()]
             hull = hull_to_table(observed_points)
             hull_grid = (Delaunay(hull.vertices).find_simplex(centres_world) >= 0).reshape(observed.shape)
-            for method, grid_pred, surface in (("network", pred, _surface(occupancy_mesh(np.maximum(mean, observed), framing, cam), rng)),
+            for method, grid_pred, surface in (("network", pred, _surface(occupancy_mesh(mean, framing, cam), rng)),
                                                ("observed", observed, observed_points),
                                                ("baseline", hull_grid, _surface(hull, rng))):
                 stats[method]["iou"].append(float(iou(grid_pred[None], target[None])[0]))
