@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -244,8 +245,6 @@ CHECK = {"views_per_object": 1, "seed": 7, "objects": 3}  # the model card's fas
 
 def fast_check(model_name: str, objects: str, seed: int, views_per_object: int, samples: int) -> dict:
     """The model card's fast-subset figure, recomputed (a few objects, one view each)."""
-    import tempfile
-
     model, _ = network.load(model_name)
     config = CompletionDataConfig(objects=objects.split(","), views_per_object=views_per_object, grid=model.grid, seed=seed)
     with tempfile.TemporaryDirectory() as tmp:
@@ -264,7 +263,8 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
     model, card = network.load(model_name)
     names = object_names(spec)
     config = CompletionDataConfig(objects=names, views_per_object=views_per_object, grid=model.grid, seed=seed)
-    metrics, per_object, examples, summary = _score(model, config, out / "data", samples, workers)
+    with tempfile.TemporaryDirectory() as tmp:  # the synthesized test views are not kept beside the figures
+        metrics, per_object, examples, summary = _score(model, config, Path(tmp), samples, workers)
     for m in ("network", "observed", "baseline"):
         metrics[m]["per_object"] = {n: per_object[n][m] for n in per_object}
     metrics |= {"model": str(model_name), "objects": spec, "views_per_object": views_per_object, "samples": samples,

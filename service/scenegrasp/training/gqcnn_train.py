@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -250,8 +251,6 @@ CHECK = {"views_per_object": 1, "seed": 7, "objects": 3}  # the model card's fas
 
 def fast_check(model_name: str | Path, objects: str, views: str, seed: int, views_per_object: int) -> dict:
     """The model card's fast-subset figure, recomputed (a few objects, one view each)."""
-    import tempfile
-
     model, _ = fcgqcnn.load(model_name)
     config = DatagenConfig(objects=objects.split(","), views=views, views_per_object=views_per_object, seed=seed)
     with tempfile.TemporaryDirectory() as tmp:
@@ -299,7 +298,8 @@ def evaluate_objects(model_name: str, spec: str, views: str | None, out: Path, s
     views = views or ("all" if card.get("name") == "all" else "top")
     names = object_names(spec)
     config = DatagenConfig(objects=names, views=views, views_per_object=views_per_object, seed=seed)
-    metrics, per_object, summary = _score_dataset(model, config, out / "data", workers)
+    with tempfile.TemporaryDirectory() as tmp:  # the synthesized test views are not kept beside the figures
+        metrics, per_object, summary = _score_dataset(model, config, Path(tmp), workers)
     metrics |= {"model": str(model_name), "objects": spec, "views": views, "seed": seed,
                 "views_per_object": views_per_object, "datagen": summary, "per_object": per_object}
     out.mkdir(parents=True, exist_ok=True)
