@@ -2,12 +2,6 @@
 
 import io
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 import grpc
@@ -15,6 +9,7 @@ import numpy as np
 import pytest
 import requests
 
+from scenegrasp.api.server import loopback_server
 from scenegrasp.completion import network
 from scenegrasp.geometry import is_rigid
 from scenegrasp.grasping import fcgqcnn
@@ -23,38 +18,10 @@ pytestmark = pytest.mark.skipif(not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exist
                                 or not (network.WEIGHTS_DIR / "completion.pt").exists(), reason="weights not shipped")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def server():
-    http_port, grpc_port = _free_port(), _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1", "--http-port", str(http_port),
-                             "--grpc-port", str(grpc_port), "--device", "cpu"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
-    url = f"http://127.0.0.1:{http_port}"
-    try:
-        deadline = time.time() + 180
-        while time.time() < deadline:
-            assert proc.poll() is None, proc.stdout.read().decode()[-3000:]
-            try:
-                if requests.get(f"{url}/readyz", timeout=1).status_code == 200:
-                    break
-            except requests.ConnectionError:
-                pass
-            time.sleep(0.5)
-        else:
-            pytest.fail("the server did not become ready in 180 s")
-        yield {"url": url, "grpc": f"127.0.0.1:{grpc_port}", "proc": proc}
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    with loopback_server(timeout_s=180) as running:
+        yield running
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,17 @@ models are warm. SIGINT / SIGTERM stop uvicorn, then the gRPC server, then the w
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import signal
+import socket
+import subprocess
 import sys
+import tempfile
 import threading
+import time
+from collections.abc import Iterator
 
 import uvicorn
 
@@ -47,3 +55,50 @@ def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", h
         grpc_server.stop(grace=2).wait()
         service.close()
         log.info("stopped")
+
+
+@contextlib.contextmanager
+def loopback_server(timeout_s: float = 300, device: str = "cpu") -> Iterator[dict]:
+    """A `scenegrasp serve` subprocess on free loopback ports, for tests and benchmarks: yields
+    {"url": HTTP base URL, "grpc": gRPC target, "proc": the process} once /readyz answers 200,
+    and stops it on exit (SIGTERM, then kill after 20 s). Its output goes to a temporary file
+    (a pipe nobody reads would block the server once full); the tail is in the error if it
+    exits or is not ready within ``timeout_s``."""
+    import requests
+
+    ports = []
+    for _ in range(2):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            ports.append(s.getsockname()[1])
+    with tempfile.TemporaryFile() as log:
+        proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1", "--http-port", str(ports[0]),
+                                 "--grpc-port", str(ports[1]), "--device", device],
+                                stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
+
+        def tail() -> str:
+            log.seek(0)
+            return log.read().decode(errors="replace")[-3000:]
+
+        url = f"http://127.0.0.1:{ports[0]}"
+        try:
+            deadline = time.time() + timeout_s
+            while True:
+                if proc.poll() is not None:
+                    raise RuntimeError(f"the server exited while starting:\n{tail()}")
+                try:
+                    if requests.get(f"{url}/readyz", timeout=1).status_code == 200:
+                        break
+                except requests.ConnectionError:
+                    pass
+                if time.time() > deadline:
+                    raise RuntimeError(f"the server was not ready after {timeout_s} s:\n{tail()}")
+                time.sleep(0.5)
+            yield {"url": url, "grpc": f"127.0.0.1:{ports[1]}", "proc": proc}
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()

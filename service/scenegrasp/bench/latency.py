@@ -8,45 +8,14 @@ and reports the median wall time per request with the server's per-stage medians
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
 import time
 
 import numpy as np
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_server(timeout_s: float = 300) -> tuple[subprocess.Popen, str]:
-    """A `scenegrasp serve` subprocess on free loopback ports, once ready: (process, base URL)."""
-    import requests
-
-    http_port, grpc_port = _free_port(), _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1",
-                             "--http-port", str(http_port), "--grpc-port", str(grpc_port), "--device", "cpu"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ | {"MUJOCO_GL": "egl"})
-    url = f"http://127.0.0.1:{http_port}"
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        if proc.poll() is not None:
-            raise RuntimeError("the server exited while starting")
-        try:
-            if requests.get(f"{url}/readyz", timeout=1).status_code == 200:
-                return proc, url
-        except requests.ConnectionError:
-            pass
-        time.sleep(0.5)
-    proc.kill()
-    raise RuntimeError(f"the server was not ready after {timeout_s} s")
+from scenegrasp.api.server import loopback_server
 
 
 def _frames() -> dict:
@@ -65,10 +34,9 @@ def _frames() -> dict:
 def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", "stg", "sag")) -> dict:
     import requests
 
-    proc = None
-    if url is None:
-        proc, url = start_server()
-    try:
+    with contextlib.ExitStack() as stack:
+        if url is None:
+            url = stack.enter_context(loopback_server())["url"]
         results = {}
         for scene, frame in _frames().items():
             buf = io.BytesIO()
@@ -94,7 +62,3 @@ def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", 
                                                 "grasps": len(r.json()["grasps"]), "objects": len(r.json()["objects"]),
                                                 **{f"{s}_ms": round(float(np.median(v)), 1) for s, v in stages.items()}}
         return {"url": url, "repeats": repeats, "results": results}
-    finally:
-        if proc is not None:
-            proc.send_signal(signal.SIGTERM)
-            proc.wait(timeout=30)
