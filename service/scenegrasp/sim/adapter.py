@@ -14,7 +14,7 @@ import numpy as np
 
 from scenegrasp.geometry import invert
 from scenegrasp.sim import hand
-from scenegrasp.sim.trial import MOVE_SPEED, _held_object, _Motion
+from scenegrasp.sim.trial import MOVE_SPEED, held_object, Motion
 from scenegrasp.sim.world import HAND_JOINTS, World
 
 
@@ -22,7 +22,7 @@ class SimAdapter:
     def __init__(self, world: World):
         self.world = world
         self.base: np.ndarray | None = None
-        self.motion = _Motion(world)
+        self.motion = Motion(world)
         self.opening = hand.MAX_OPENING
 
     def open_gripper(self, width: float) -> None:
@@ -52,7 +52,7 @@ class SimAdapter:
     def close_gripper(self) -> bool:
         self.world.data.actuator("gripper").ctrl = -hand.MAX_OPENING / 2  # squeeze with the full finger force
         self.motion.hold(0.6)
-        return _held_object(self.world) is not None
+        return held_object(self.world) is not None
 
     def move_home(self) -> None:
         self.base = None

@@ -45,7 +45,7 @@ def _joint_targets(world: World) -> np.ndarray:
     return np.array([world.data.actuator(n).ctrl[0] for n in HAND_JOINTS])
 
 
-class _Motion:
+class Motion:
     """Moves the hand's joint set-points linearly and watches the grasped object."""
 
     def __init__(self, world: World):
@@ -70,7 +70,7 @@ class _Motion:
             self.escaped |= bool(distance > ESCAPE_DISTANCE + np.max(w.objects[self.watched].mesh.extents) / 2)
 
 
-def _held_object(world: World) -> int | None:
+def held_object(world: World) -> int | None:
     """The object touched by both fingers, if any."""
     for i in world.present():
         if world.fingers_touching(i) == {"left", "right"}:
@@ -97,14 +97,14 @@ def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPEN
         world.park_hand()
         return TrialResult(False, "collision at pre-grasp", None, 0.0)
 
-    motion = _Motion(world)
+    motion = Motion(world)
     motion.run(approach_q, STANDOFF / APPROACH_SPEED)
     motion.hold(0.3)  # let the hand settle on the grasp pose
     if world.table_geom in {other for _, other in world.hand_contacts()}:
         return _finish(world, False, "hand hit the table on approach", None, motion)
     world.data.actuator("gripper").ctrl = -hand.MAX_OPENING / 2  # squeeze with the full finger force
     motion.hold(0.6)
-    held = _held_object(world)
+    held = held_object(world)
     if held is None:
         return _finish(world, False, "nothing between the fingers after closing", None, motion)
     motion.watched = held
@@ -113,19 +113,19 @@ def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPEN
     lift_q = approach_q + np.r_[rot.T @ np.array([0.0, 0.0, LIFT]), 0.0]
     motion.run(lift_q, LIFT / MOVE_SPEED)
     motion.hold(0.2)
-    if motion.escaped or _held_object(world) != held:
+    if motion.escaped or held_object(world) != held:
         return _finish(world, False, "dropped while lifting", held, motion)
     home_local = transform_points(invert(grasp_pose), HOME[None])[0]
     back_q = np.r_[home_local, 0.0]
     motion.run(back_q, np.linalg.norm(home_local - lift_q[:3]) / MOVE_SPEED + 0.2)
     motion.hold(0.2)
-    if motion.escaped or _held_object(world) != held:
+    if motion.escaped or held_object(world) != held:
         return _finish(world, False, "dropped while moving back", held, motion)
     if rotate:
         for angle, duration in ((np.pi / 2, 0.6), (-np.pi / 2, 1.2)):
             motion.run(np.r_[home_local, angle], duration)
             motion.hold(0.2)
-            if motion.escaped or _held_object(world) != held:
+            if motion.escaped or held_object(world) != held:
                 return _finish(world, False, "dropped while rotating", held, motion)
     result = _finish(world, True, "held", held, motion, keep=True)
     if remove_on_success:
@@ -134,7 +134,7 @@ def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPEN
     return result
 
 
-def _finish(world: World, success: bool, reason: str, held: int | None, motion: _Motion,
+def _finish(world: World, success: bool, reason: str, held: int | None, motion: Motion,
             keep: bool = False) -> TrialResult:
     """End a trial: the hand is parked; objects stay where the trial left them (like a real
     robot's scene), except that a successful grasp's object is left in the hand until removed."""
