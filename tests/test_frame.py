@@ -108,6 +108,18 @@ def test_segmentation_splits_touching_objects_but_not_a_box():
     assert len(segment(_visible_surface(box, viewpoint), viewpoint)) == 1
 
 
+def test_small_segments_join_the_neighbour_they_touch_most():
+    from scenegrasp.perception import _absorb_small
+
+    labels = np.repeat([0, 1, 2, 3], [500, 50, 300, 10])
+    touching = np.array([[1, 0], [0, 1], [1, 0], [1, 2], [3, 2], [0, 0], [2, 0]])  # segment labels of touching voxel pairs
+    joined = _absorb_small(labels, touching, min_points=200)
+    assert np.array_equal(joined, np.repeat([0, 0, 2, 2], [500, 50, 300, 10]))
+    assert np.array_equal(_absorb_small(labels, touching, min_points=0), labels)
+    lonely = np.repeat([0, 1], [500, 20])  # a small segment touching nothing stays (MIN_REGION_POINTS drops it later)
+    assert np.array_equal(_absorb_small(lonely, np.array([[0, 0]]), min_points=200), lonely)
+
+
 def test_segmentation_score_counts_correct_and_fused_objects():
     from scenegrasp.bench.segmentation import score_frame
 

@@ -10,11 +10,13 @@ position and normal from a SEED_SPACING grid); an edge between two touching supe
 their mean normals differ by less than SMOOTH_ANGLE, or when their connection is convex,
 (n_j - n_i) . (c_j - c_i) / |c_j - c_i| >= -CONCAVITY for mean normals n and centroids c, and at
 most MAX_CONCAVE_SHARE of the voxel pairs along their boundary are concave (one patch that
-straddles a crease would otherwise join two objects); then connected components (scipy).
-Regions nested in another's footprint on the table are merged (a mug's floor seen through its
-opening), fragments under MIN_REGION_POINTS dropped. The thresholds were chosen on clutter
-scenes of validation objects (bench/segmentation.py), never on YCB. Written here because open3d has Euclidean clustering (DBSCAN, which merges touching
-objects) but no convexity-based segmentation, and PCL's LCCP has no maintained Python binding.
+straddles a crease would otherwise join two objects); then connected components (scipy), and
+segments under MIN_SEGMENT_POINTS joined to the neighbour they touch most. Regions nested in
+another's footprint on the table are merged (a mug's floor seen through its opening), fragments
+under MIN_REGION_POINTS dropped. The thresholds were chosen on clutter and single-object scenes
+of validation objects (bench/segmentation.py), never on YCB. Written here because open3d has
+Euclidean clustering (DBSCAN, which merges touching objects) but no convexity-based
+segmentation, and PCL's LCCP has no maintained Python binding.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ SMOOTH_ANGLE = np.deg2rad(10.0)  # patches whose normals differ less than this a
 SEED_SPACING = 0.02  # m, supervoxel seed grid
 NORMAL_WEIGHT = 0.02  # m per unit of normal difference in the supervoxel distance
 CONCAVITY = 0.0  # concave connections stronger than this are cut (unitless: normal difference along the step)
+MIN_SEGMENT_POINTS = 200  # points; smaller segments join the neighbour they touch most (_absorb_small)
 MIN_REGION_POINTS = 60
 NESTED_FRACTION = 0.5
 
@@ -157,7 +160,34 @@ def convex_components(points: np.ndarray, viewpoint: np.ndarray, concavity: floa
     keep = pairs[smooth | convex]
     graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(n,) * 2)
     _, labels = connected_components(graph, directed=False)
-    return labels[patch[cell]]
+    voxel_labels = labels[patch]
+    return _absorb_small(voxel_labels[cell], voxel_labels[touching])
+
+
+def _absorb_small(labels: np.ndarray, touching: np.ndarray, min_points: int | None = None) -> np.ndarray:
+    """(N,) point labels with every segment of fewer than ``min_points`` (default
+    MIN_SEGMENT_POINTS) points joined, smallest first, to the segment it shares the most touching
+    voxel pairs with (``touching`` (P, 2) the segment labels of touching voxels), as PCL's LCCP
+    does with its minimum segment size: a noisy rim or a dent otherwise cuts a fragment off a
+    single object, and the fragment is planned for as an object of its own."""
+    min_points = MIN_SEGMENT_POINTS if min_points is None else min_points
+    labels, touching = labels.copy(), touching[touching[:, 0] != touching[:, 1]]
+    sizes = np.bincount(labels)
+    while True:
+        for small in np.argsort(sizes, kind="stable"):
+            if not 0 < sizes[small] < min_points:
+                continue
+            rows = (touching == small).any(axis=1)
+            if rows.any():
+                break
+        else:
+            return labels
+        others = touching[rows].sum(axis=1) - small
+        target = np.bincount(others).argmax()
+        labels[labels == small] = target
+        sizes[target], sizes[small] = sizes[target] + sizes[small], 0
+        touching[touching == small] = target
+        touching = touching[touching[:, 0] != touching[:, 1]]
 
 
 def segment(points: np.ndarray, viewpoint: np.ndarray) -> list[np.ndarray]:

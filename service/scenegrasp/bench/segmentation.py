@@ -4,8 +4,10 @@ Scenes: the paper's box protocol (6 objects drawn at random from the SPEC, dropp
 each seen by the real camera (Kinect model) at 45 and 90 deg. Per visible object (at least
 MIN_REGION_POINTS points): *correct* when one region holds at least COVERAGE of its points and
 is at least PURITY that object; *merged* when the region holding most of its points is less than
-MERGED_PURITY that object (it was fused with a neighbour). Euclidean clustering (open3d DBSCAN,
-the previous segmentation) is measured beside it on the same frames.
+MERGED_PURITY that object (it was fused with a neighbour). Single objects: SINGLES objects of the
+SPEC alone on the table, each seen at SINGLE_ANGLES; *whole* when perception returns exactly one
+region (a fragment cut off a single object is planned for as an object of its own). Euclidean
+clustering (open3d DBSCAN, the previous segmentation) is measured beside it on the same frames.
 """
 
 from __future__ import annotations
@@ -21,10 +23,11 @@ from tqdm import tqdm
 from scenegrasp.objects import load_any, object_names
 from scenegrasp.perception import MIN_REGION_POINTS, _merge_nested, object_points, segment
 from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
-from scenegrasp.sim.scenes import capture, clutter_scene
+from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
 
 PURITY, COVERAGE, MERGED_PURITY = 0.9, 0.7, 0.7
 ANGLES = (45.0, 90.0)
+SINGLES, SINGLE_ANGLES = 60, (30.0, 45.0, 90.0)
 DBSCAN_EPS, DBSCAN_MIN_POINTS = 0.012, 30  # m, points: the Euclidean clustering compared against
 
 
@@ -73,11 +76,25 @@ def run(spec: str, scenes: int, out: Path, seed: int = 0) -> dict:
                     totals[name] += score_frame(found[name], labels)
                 if s < 2 and angle == ANGLES[0]:
                     examples.append((s, frame.depth.shape, pixels, found))
+    whole = {m: [] for m in methods}
+    for k, name in enumerate(tqdm(names[:SINGLES], desc="segmentation, single objects", unit="object")):
+        obj = load_any(name)
+        if obj is None:
+            continue
+        world = single_object_scene(obj, 72.0 * k)
+        with DepthRenderer(world) as renderer:
+            for angle in SINGLE_ANGLES:
+                frame = capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng([seed, k, int(angle)]))
+                points, _ = object_points(frame)
+                for method_name, method in methods.items():
+                    whole[method_name].append(len(method(points, frame.camera_pose[:3, 3])) == 1)
     metrics = {"objects": spec, "scenes": scenes, "frames": scenes * len(ANGLES), "seed": seed,
+               "single_frames": len(whole["convexity"]),
                "criteria": {"purity": PURITY, "coverage": COVERAGE, "merged_purity": MERGED_PURITY}}
     for name, (visible, correct, merged) in totals.items():
         metrics[name] = {"visible_objects": int(visible), "correct": round(correct / max(visible, 1), 3),
-                         "merged": round(merged / max(visible, 1), 3), "median_ms": round(float(np.median(times[name])), 1)}
+                         "merged": round(merged / max(visible, 1), 3), "median_ms": round(float(np.median(times[name])), 1),
+                         "single_whole": round(float(np.mean(whole[name])), 3) if whole[name] else None}
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
     _draw(out / "examples.png", examples)
