@@ -228,29 +228,32 @@ def test_policy_grasps_are_not_in_the_air_above_a_low_box(elevation):
     assert result.grasps and max(g.pose[2, 3] for g in result.grasps) < 0.04 + 0.005
 
 
-def test_policy_takes_the_deepest_near_best_depth():
-    from scenegrasp.grasping.policy import choose_depth_and_angle
+def test_policy_takes_the_deepest_near_best_depth_per_angle():
+    from scenegrasp.grasping.policy import choose_depths
 
     prob = np.zeros((3, 2, 1, 2))  # 3 depths (shallow first), 2 angles, a 1 x 2 grid of cells
-    prob[:, 0, 0, 0] = [0.97, 0.94, 0.60]  # cell 0: the middle depth is within 0.05 of the best
-    prob[:, 1, 0, 0] = [0.10, 0.20, 0.93]  # the deepest (angle 1) is not: 0.93 < 0.97 - 0.035
-    prob[:, 1, 0, 1] = [0.99, 0.50, 0.40]  # cell 1: only the shallowest is good
-    depth, angle, quality = choose_depth_and_angle(prob, tolerance=0.035)
-    assert depth.tolist() == [[1, 0]] and angle.tolist() == [[0, 1]]
-    assert np.allclose(quality, [[0.94, 0.99]])
+    prob[:, 0, 0, 0] = [0.97, 0.94, 0.60]  # the middle depth is within 0.035 of the best
+    prob[:, 1, 0, 0] = [0.10, 0.20, 0.93]  # only the deepest is good at this angle
+    prob[:, 1, 0, 1] = [0.99, 0.50, 0.40]  # only the shallowest
+    depth, quality = choose_depths(prob, tolerance=0.035)
+    assert depth.tolist() == [[[1, 2]], [[2, 0]]]
+    assert np.allclose(quality, [[[0.94, 0.0]], [[0.93, 0.99]]])
 
 
-def test_greedy_nms_keeps_spaced_cells_on_one_smooth_hill():
-    """One smooth quality hill (an apple's top) yields several grasps, best first, each at least
-    the radius from the ones kept before (local maxima alone would keep only the summit)."""
+def test_greedy_nms_keeps_spaced_grasps_on_one_smooth_hill():
+    """One smooth quality hill (an apple's top) yields several grasps, best first, each far enough
+    in position or angle from the ones kept before (local maxima alone keep only the summit)."""
     from scenegrasp.grasping.policy import greedy_nms
 
     iy, ix = np.indices((9, 9))
-    q = np.exp(-((iy - 4) ** 2 + (ix - 4) ** 2) / 20.0)
-    q[0, :] = 0.0  # never kept, however far from the others
-    rows, cols = greedy_nms(q, radius=2.0, top_k=6)
-    assert len(rows) == 6 and (rows[0], cols[0]) == (4, 4)
-    assert np.all(np.diff(q[rows, cols]) <= 0) and np.all(rows > 0)
-    gaps = np.hypot(rows[:, None] - rows[None], cols[:, None] - cols[None]) + 99 * np.eye(6)
-    assert gaps.min() >= 2.0
-    assert len(greedy_nms(q, radius=2.0, top_k=100)[0]) < (q > 0).sum()
+    hill = np.exp(-((iy - 4) ** 2 + (ix - 4) ** 2) / 20.0)
+    q = np.stack([hill * (1.0 - 0.01 * a) for a in range(16)])  # 16 angle bins, the first best
+    q[:, 0, :] = 0.0  # never kept, however far from the others
+    bins, rows, cols = greedy_nms(q, radius=2.0, angle_separation=4, top_k=12)
+    assert len(bins) == 12 and (bins[0], rows[0], cols[0]) == (0, 4, 4)
+    assert np.all(np.diff(q[bins, rows, cols]) <= 0) and np.all(rows > 0)
+    turn = np.abs(bins[:, None] - bins[None])
+    close = (np.hypot(rows[:, None] - rows[None], cols[:, None] - cols[None]) < 2.0) & (np.minimum(turn, 16 - turn) < 4)
+    assert not (close & ~np.eye(12, dtype=bool)).any()
+    assert {0, 4, 8, 12} <= set(bins[(rows == 4) & (cols == 4)].tolist())  # the summit at four angles, 45 deg apart
+    assert len(greedy_nms(q, 2.0, 4, top_k=10_000)[0]) < (q > 0).sum()

@@ -8,13 +8,15 @@ For each object of the mask (or for the whole valid image when there is no mask)
    depths in front of the surface seen at a crop's centre are ruled out (the TCP, between the
    pads, would be in the air: seen from the side, a low box's far top face lies well behind its
    nearest point, and the network rated grasps in the air above it near 0.5);
-3. keep, per crop position, the deepest depth whose quality is within DEPTH_TOLERANCE of its
-   best (the analytic label saturates, so equally rated depths differ only in how much of the
-   pads holds the object: the shallowest pinches its top edge and lets go when lifted) and
-   that depth's best angle, only where the grasp centre lies on the object; greedy non-maximum
-   suppression (best first, each kept cell at least NMS_RADIUS from those kept before) and the
-   top-k of what remains. Local maxima alone would keep one grasp per smooth quality hill (one
-   per apple or box top), and ranking would have nothing to fall back on when that one collides;
+3. keep, per crop position and angle bin, the deepest depth whose quality is within
+   DEPTH_TOLERANCE of that angle's best (the analytic label saturates, so equally rated depths
+   differ only in how much of the pads holds the object: the shallowest pinches its top edge and
+   lets go when lifted), only where the grasp centre lies on the object; greedy non-maximum
+   suppression over positions and angles (best first; an entry is dropped when one kept before
+   lies within NMS_RADIUS and ANGLE_SEPARATION bins of it) and the top-k of what remains. Local
+   maxima of the best angle alone kept one grasp per smooth quality hill (one per apple or box
+   top) at one angle, and ranking had nothing to fall back on when that one collided (the hand
+   closing across a bottle's long side);
 4. turn each into a 6-DoF grasp in the world (approach along the optical axis, DESIGN TCP
    frame), with the jaw opening read off the depth profile along the closing axis.
 """
@@ -38,7 +40,8 @@ DEPTH_BINS = 8
 DEPTH_STEP = 0.01  # m
 FIRST_DEPTH = 0.005  # m past the object's nearest point
 DEPTH_TOLERANCE = 0.05  # quality below a cell's best within which a deeper grasp is preferred
-NMS_RADIUS = 0.02  # m between kept grasp centres
+NMS_RADIUS = 0.02  # m between kept grasp centres of similar angle
+ANGLE_SEPARATION = 4  # angle bins (45 deg) between kept grasps at nearby centres
 WIDTH_MARGIN = 0.01  # m added to the measured object width for the pre-grasp opening
 
 
@@ -100,41 +103,42 @@ class GraspPolicy:
         centre = np.round(v).astype(int), np.round(u).astype(int)  # each cell's centre pixel in the metric image
         surface = image[centre]  # (H', W') depth seen there
         prob = np.where(depths[:, None, None, None] >= surface, prob, 0.0)  # the TCP at or behind that surface
-        d_best, a_best, q = choose_depth_and_angle(prob)
+        d_best, q = choose_depths(prob)  # (A, H', W') each
         q = np.where(on_object[centre] > 0.5, q, 0.0)
-        sel = greedy_nms(q, NMS_RADIUS / PIXEL_SIZE / STRIDE, top_k)
-        angles, gdepths = bin_angles()[a_best[sel]], depths[d_best[sel]]
+        bins, rows, cols = greedy_nms(q, NMS_RADIUS / PIXEL_SIZE / STRIDE, ANGLE_SEPARATION, top_k)
+        sel = rows, cols
+        angles, gdepths = bin_angles()[bins], depths[d_best[bins, rows, cols]]
         poses = image_grasp_poses(u[sel], v[sel], angles, gdepths, metric, camera_pose)
         widths = [_jaw_opening(image, u[sel][k], v[sel][k], angles[k], gdepths[k]) for k in range(len(angles))]
-        out = [Grasp(poses[k], widths[k], float(q[sel][k]), obj_id, "") for k in range(len(angles))]
+        out = [Grasp(poses[k], widths[k], float(q[bins[k], rows[k], cols[k]]), obj_id, "") for k in range(len(angles))]
         timings["resample"] += t1 - t0
         timings["network"] += t2 - t1
         timings["select"] += time.perf_counter() - t2
         return out
 
 
-def choose_depth_and_angle(prob: np.ndarray, tolerance: float = DEPTH_TOLERANCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per cell of ``prob`` (D depths, shallow first, x A angles x H' x W'): (depth index, angle
-    index, quality), each (H', W'): the deepest depth whose best angle is within ``tolerance`` of
-    the cell's best, and that depth's best angle."""
-    per_depth = prob.max(axis=1)
-    near_best = per_depth >= per_depth.max(axis=0) - tolerance
+def choose_depths(prob: np.ndarray, tolerance: float = DEPTH_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+    """Per angle and cell of ``prob`` (D depths, shallow first, x A angles x H' x W'): (depth
+    index, quality), each (A, H', W'): the deepest depth within ``tolerance`` of that angle's best."""
+    near_best = prob >= prob.max(axis=0) - tolerance
     depth = len(prob) - 1 - np.argmax(near_best[::-1], axis=0)
-    iy, ix = np.indices(depth.shape)
-    return depth, prob[depth, :, iy, ix].argmax(axis=-1), per_depth[depth, iy, ix]
+    return depth, np.take_along_axis(prob, depth[None], axis=0)[0]
 
 
-def greedy_nms(q: np.ndarray, radius: float, top_k: int) -> tuple[np.ndarray, np.ndarray]:
-    """(rows, cols) of up to ``top_k`` cells of ``q`` (H', W'), best first, with q > 0, each at
-    least ``radius`` cells from every cell kept before it."""
-    rows, cols = np.unravel_index(np.argsort(-q, axis=None, kind="stable"), q.shape)
+def greedy_nms(q: np.ndarray, radius: float, angle_separation: int, top_k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(angle bins, rows, cols) of up to ``top_k`` entries of ``q`` (A angle bins x H' x W'), best
+    first, with q > 0, each at least ``radius`` cells or ``angle_separation`` bins (circularly:
+    the bins fold by half a turn) from every entry kept before it."""
+    bins, rows, cols = np.unravel_index(np.argsort(-q, axis=None, kind="stable"), q.shape)
     kept: list[int] = []
     for k in range(len(rows)):
-        if len(kept) == top_k or q[rows[k], cols[k]] <= 0:
+        if len(kept) == top_k or q[bins[k], rows[k], cols[k]] <= 0:
             break
-        if all((rows[k] - rows[j]) ** 2 + (cols[k] - cols[j]) ** 2 >= radius ** 2 for j in kept):
+        turn = np.abs(bins[k] - bins[kept])
+        near = ((rows[k] - rows[kept]) ** 2 + (cols[k] - cols[kept]) ** 2 < radius ** 2) & (np.minimum(turn, len(q) - turn) < angle_separation)
+        if not near.any():
             kept.append(k)
-    return rows[kept], cols[kept]
+    return bins[kept], rows[kept], cols[kept]
 
 
 def _jaw_opening(image: np.ndarray, u: float, v: float, angle: float, depth: float) -> float:
