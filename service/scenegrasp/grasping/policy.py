@@ -128,17 +128,22 @@ def choose_depths(prob: np.ndarray, tolerance: float = DEPTH_TOLERANCE) -> tuple
 def greedy_nms(q: np.ndarray, radius: float, angle_separation: int, top_k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(angle bins, rows, cols) of up to ``top_k`` entries of ``q`` (A angle bins x H' x W'), best
     first, with q > 0, each at least ``radius`` cells or ``angle_separation`` bins (circularly:
-    the bins fold by half a turn) from every entry kept before it."""
-    bins, rows, cols = np.unravel_index(np.argsort(-q, axis=None, kind="stable"), q.shape)
-    kept: list[int] = []
-    for k in range(len(rows)):
-        if len(kept) == top_k or q[bins[k], rows[k], cols[k]] <= 0:
+    the bins fold by half a turn) from every entry kept before it: take the best, suppress its
+    neighbourhood, repeat (one vectorised pass per kept grasp)."""
+    q = q.copy()
+    bins = np.arange(len(q))
+    rows, cols = np.indices(q.shape[1:])
+    kept = []
+    while len(kept) < top_k:
+        best = np.unravel_index(int(np.argmax(q)), q.shape)
+        if q[best] <= 0:
             break
-        turn = np.abs(bins[k] - bins[kept])
-        near = ((rows[k] - rows[kept]) ** 2 + (cols[k] - cols[kept]) ** 2 < radius ** 2) & (np.minimum(turn, len(q) - turn) < angle_separation)
-        if not near.any():
-            kept.append(k)
-    return bins[kept], rows[kept], cols[kept]
+        kept.append(best)
+        turn = np.abs(bins - best[0])
+        near_angle = np.minimum(turn, len(q) - turn) < angle_separation
+        near_cell = (rows - best[1]) ** 2 + (cols - best[2]) ** 2 < radius ** 2
+        q[near_angle[:, None, None] & near_cell[None]] = 0.0
+    return tuple(np.array([k[i] for k in kept], dtype=int) for i in range(3))
 
 
 def _jaw_opening(image: np.ndarray, u: float, v: float, angle: float, depth: float) -> float:
