@@ -12,7 +12,7 @@ from scenegrasp.grasping import analytic, fcgqcnn
 from scenegrasp.grasping.image_grasps import (CENTRE, CROP, N_ANGLES, PIXEL_SIZE, angle_bins, bin_angles,
                                                extract_crops, image_grasp_poses, metric_intrinsics, project_grasps,
                                                resample_to_metric)
-from scenegrasp.sim.camera import KINECT, raycast_depth, table_triangles
+from scenegrasp.sim.camera import KINECT, raycast_depth
 from scenegrasp.training import gqcnn_data, gqcnn_train
 
 
@@ -195,8 +195,7 @@ def test_policy_plans_grasps_on_a_box_seen_at_45_degrees():
     from scenegrasp.grasping.policy import GraspPolicy
 
     box = _box_on_table()
-    scene = analytic.SceneGeometry([box])
-    scene.raycaster.add_triangles(table_triangles())
+    scene = analytic.SceneGeometry([box], cast_table=True)
     cam = camera_on_sphere(np.array([0, 0, 0.03]), 0.9, np.deg2rad(45), 0.0)
     depth, ids = raycast_depth(scene.raycaster, cam, KINECT)
     mask = (ids == scene.geometry_ids[0]).astype(np.int32)
@@ -220,8 +219,7 @@ def test_policy_grasps_are_not_in_the_air_above_a_low_box(elevation):
 
     box = trimesh.creation.box(extents=(0.18, 0.09, 0.04))
     box.apply_translation([0, 0, 0.02])
-    scene = analytic.SceneGeometry([box])
-    scene.raycaster.add_triangles(table_triangles())
+    scene = analytic.SceneGeometry([box], cast_table=True)
     cam = camera_on_sphere(np.array([0, 0, 0.02]), 0.6, np.deg2rad(elevation), 0.3)
     depth, ids = raycast_depth(scene.raycaster, cam, KINECT)
     result = GraspPolicy("top").plan(depth, KINECT, cam, (ids == scene.geometry_ids[0]).astype(np.int32), top_k=30)

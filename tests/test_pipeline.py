@@ -8,6 +8,7 @@ import trimesh
 
 from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make_frame, parse_request_json
 from scenegrasp.geometry import is_rigid
+from scenegrasp.grasping.analytic import SceneGeometry
 from scenegrasp.grasping.grasp import Grasp, grasp_frames, top_down_pose
 from scenegrasp.grasping.ranking import PandaReach, rank
 from scenegrasp.views import render_views, view_poses
@@ -33,7 +34,9 @@ def test_view_sets_are_the_papers():
 
 
 def test_rendered_views_see_each_mesh_under_its_own_mask():
-    views = render_views([_box(-0.06), _box(0.06)], "sag", np.random.default_rng(0))
+    views = render_views(SceneGeometry([_box(-0.06), _box(0.06)], cast_table=True), "sag", np.random.default_rng(0))
+    with pytest.raises(ValueError, match="cast_table"):
+        render_views(SceneGeometry([_box()]), "stg", np.random.default_rng(0))  # without the table in its views
     assert len(views) == 6
     for v in views:
         assert v.depth.shape == v.mask.shape and v.depth.dtype == np.float32
@@ -101,8 +104,6 @@ def test_rank_prefers_grasps_near_the_centre_of_mass():
 
 
 def test_rank_drops_colliding_and_unreachable_grasps(reach):
-    from scenegrasp.grasping.analytic import SceneGeometry
-
     scene = SceneGeometry([_box()])
     good = Grasp(top_down_pose(np.array([0, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.5)
     inside = Grasp(top_down_pose(np.array([0.02, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.9)  # a finger inside the box

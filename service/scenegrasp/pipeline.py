@@ -124,7 +124,8 @@ class GraspPipeline:
             lap("complete")
             if not meshes:
                 return PlanResult([], objects, timings, self.model)
-            views = render_views(meshes, method, np.random.default_rng(seed), table_z)
+            scene = SceneGeometry(meshes, table_z, cast_table=True)
+            views = render_views(scene, method, np.random.default_rng(seed))
             lap("render")
             policy = self.policies["top"] if method == "stg" else self.policies[sag_model]
             for view in views:
@@ -133,7 +134,6 @@ class GraspPipeline:
                     g.object_id = kept_ids[g.object_id - 1]
                 grasps += result.grasps
             lap("grasp")
-            scene = SceneGeometry(meshes, table_z)
             centres = dict(zip(kept_ids, centres_of_mass(meshes)))
         ranked = rank(grasps, scene, self.reach, max_grasps, centres=centres)
         lap("rank")

@@ -13,12 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from scenegrasp.geometry import camera_on_sphere, dodecahedron_upper_half
 from scenegrasp.grasping.analytic import SceneGeometry
 from scenegrasp.grasping.image_grasps import CROP, PIXEL_SIZE, metric_intrinsics
-from scenegrasp.sim.camera import Intrinsics, raycast_depth, table_triangles
+from scenegrasp.sim.camera import Intrinsics, raycast_depth
 from scenegrasp.sim.sensor import paper_noise
 
 VIEW_DISTANCE = 0.6  # m, virtual camera to the objects' centre
@@ -48,14 +47,12 @@ def view_poses(view_set: str, target: np.ndarray, distance: float = VIEW_DISTANC
     raise ValueError(f"unknown view set {view_set!r}: use one of {VIEW_SETS}")
 
 
-def render_views(meshes: list[trimesh.Trimesh], view_set: str, rng: np.random.Generator,
-                 table_z: float = 0.0) -> list[View]:
-    """Render every view of ``view_set`` of world-frame ``meshes`` on the table, with noise."""
-    scene = SceneGeometry(meshes, table_z)
-    table = table_triangles()
-    if table_z:
-        table = table.translate([0.0, 0.0, table_z])
-    scene.raycaster.add_triangles(table)
+def render_views(scene: SceneGeometry, view_set: str, rng: np.random.Generator) -> list[View]:
+    """Render every view of ``view_set`` of the estimated scene (world-frame meshes on the table,
+    built with ``cast_table``; ranking checks collisions in the same scene), with noise."""
+    if not scene.casts_table:
+        raise ValueError("render_views needs a SceneGeometry built with cast_table=True")
+    meshes, table_z = scene.meshes, scene.table_z
     bounds = np.array([m.bounds for m in meshes])
     lo, hi = bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)
     target = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, table_z + (hi[2] - table_z) / 2])

@@ -116,12 +116,11 @@ def warmup_frame():
 
     from scenegrasp.frame import Frame
     from scenegrasp.grasping.analytic import SceneGeometry
-    from scenegrasp.sim.camera import KINECT, raycast_depth, real_camera_pose, table_triangles
+    from scenegrasp.sim.camera import KINECT, raycast_depth, real_camera_pose
 
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
     box.apply_translation([0, 0, 0.025])
-    scene = SceneGeometry([box])
-    scene.raycaster.add_triangles(table_triangles())
+    scene = SceneGeometry([box], cast_table=True)
     pose = real_camera_pose(45)
     depth, _ = raycast_depth(scene.raycaster, pose, KINECT)
     return Frame(depth=depth, K=KINECT.K, camera_pose=pose)

@@ -28,6 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from scenegrasp.grasping.grasp import grasp_frames
 from scenegrasp.sim import hand
+from scenegrasp.sim.camera import table_triangles
 from scenegrasp.sim.trial import STANDOFF
 
 SIGMA_T, SIGMA_R = 0.005, np.deg2rad(3.0)  # grasp pose perturbation (m, rad)
@@ -56,15 +57,20 @@ class GraspSet:
 
 
 class SceneGeometry:
-    """Object meshes in the world frame plus the table plane z = ``table_z``, for ray casting and collision."""
+    """Object meshes in the world frame plus the table plane z = ``table_z``, for ray casting and
+    collision. Collision checks always include the table; ray casting (``raycaster``, for depth
+    images) sees it too with ``cast_table``, after the meshes (so their geometry ids are 0..M-1)."""
 
-    def __init__(self, meshes: list[trimesh.Trimesh], table_z: float = 0.0):
+    def __init__(self, meshes: list[trimesh.Trimesh], table_z: float = 0.0, cast_table: bool = False):
         self.meshes = meshes
         self.table_z = table_z
         self.raycaster = o3d.t.geometry.RaycastingScene()
         self.geometry_ids = [self.raycaster.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(
             o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(m.vertices), o3d.utility.Vector3iVector(m.faces))))
             for m in meshes]
+        self.casts_table = cast_table
+        if cast_table:
+            self.raycaster.add_triangles(table_triangles().translate([0.0, 0.0, table_z]))
         self.manager = fcl.DynamicAABBTreeCollisionManager()
         self._fcl_objects = []
         for m in meshes:

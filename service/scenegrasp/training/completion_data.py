@@ -26,7 +26,7 @@ from scenegrasp.geometry import camera_on_sphere, invert, make_pose, rotation_z,
 from scenegrasp.grasping.analytic import SceneGeometry
 from scenegrasp.objects import load_any
 from scenegrasp.perception import TABLE_MARGIN
-from scenegrasp.sim.camera import KINECT, Intrinsics, backproject, raycast_depth, table_triangles
+from scenegrasp.sim.camera import KINECT, Intrinsics, backproject, raycast_depth
 from scenegrasp.sim.sensor import kinect_depth
 from scenegrasp.sim.world import random_stable_rotation, resting_height
 from scenegrasp.training import shards
@@ -65,8 +65,7 @@ def render_partial(obj, object_pose: np.ndarray, camera_pose: np.ndarray, rng: n
     with the real sensor model; only the object's pixel box (plus a margin) is cast."""
     mesh = obj.mesh.copy()
     mesh.apply_transform(object_pose)
-    scene = SceneGeometry([mesh])
-    scene.raycaster.add_triangles(table_triangles())
+    scene = SceneGeometry([mesh], cast_table=True)
     corners = transform_points(invert(camera_pose), trimesh.bounds.corners(mesh.bounds))
     u = intr.fx * corners[:, 0] / corners[:, 2] + intr.cx
     v = intr.fy * corners[:, 1] / corners[:, 2] + intr.cy

@@ -32,7 +32,7 @@ from scenegrasp.grasping import analytic
 from scenegrasp.grasping.image_grasps import (CENTRE, CROP, angle_bins, bin_angles, crop_starts,
                                                extract_crops, image_grasp_poses, metric_intrinsics, project_grasps)
 from scenegrasp.objects import load_any
-from scenegrasp.sim.camera import raycast_depth, table_triangles
+from scenegrasp.sim.camera import raycast_depth
 from scenegrasp.sim.sensor import paper_noise
 from scenegrasp.sim.world import random_stable_rotation, resting_height
 from scenegrasp.training import shards
@@ -79,8 +79,7 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     Returns arrays over G candidates: crops (G, CROP, CROP) float16 (depth minus grasp depth, m),
     quality (G,), bins (G,), depths (G,) m, plus ``positive`` (G,) bool; nothing balanced yet.
     """
-    scene = analytic.SceneGeometry([mesh])
-    scene.raycaster.add_triangles(table_triangles())
+    scene = analytic.SceneGeometry([mesh], cast_table=True)
     distance = float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid))
     intr = metric_intrinsics(distance, IMAGE, IMAGE)
     clean, ids = raycast_depth(scene.raycaster, camera_pose, intr)
