@@ -66,19 +66,18 @@ def loopback_server(timeout_s: float = 300, device: str = "cpu") -> Iterator[dic
     exits or is not ready within ``timeout_s``."""
     import requests
 
-    ports = []
-    for _ in range(2):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            ports.append(s.getsockname()[1])
+    with socket.socket() as first, socket.socket() as second:  # both held open, so the two ports differ
+        first.bind(("127.0.0.1", 0))
+        second.bind(("127.0.0.1", 0))
+        ports = [first.getsockname()[1], second.getsockname()[1]]
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1", "--http-port", str(ports[0]),
                                  "--grpc-port", str(ports[1]), "--device", device],
                                 stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
 
-        def tail() -> str:
-            log.seek(0)
-            return log.read().decode(errors="replace")[-3000:]
+        def tail() -> str:  # pread: the server shares the file offset, seeking would move its writes
+            size = os.fstat(log.fileno()).st_size
+            return os.pread(log.fileno(), 3000, max(size - 3000, 0)).decode(errors="replace")
 
         url = f"http://127.0.0.1:{ports[0]}"
         try:
@@ -89,7 +88,7 @@ def loopback_server(timeout_s: float = 300, device: str = "cpu") -> Iterator[dic
                 try:
                     if requests.get(f"{url}/readyz", timeout=1).status_code == 200:
                         break
-                except requests.ConnectionError:
+                except (requests.ConnectionError, requests.Timeout):  # not listening yet, or busy loading
                     pass
                 if time.time() > deadline:
                     raise RuntimeError(f"the server was not ready after {timeout_s} s:\n{tail()}")

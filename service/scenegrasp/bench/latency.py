@@ -15,8 +15,6 @@ import time
 
 import numpy as np
 
-from scenegrasp.api.server import loopback_server
-
 
 def _frames() -> dict:
     from scenegrasp.objects import load_objects
@@ -33,6 +31,8 @@ def _frames() -> dict:
 
 def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", "stg", "sag")) -> dict:
     import requests
+
+    from scenegrasp.api.server import loopback_server
 
     with contextlib.ExitStack() as stack:
         if url is None:

@@ -13,7 +13,7 @@ For each object of the mask (or for the whole valid image when there is no mask)
    differ only in how much of the pads holds the object: the shallowest pinches its top edge and
    lets go when lifted), only where the grasp centre lies on the object; greedy non-maximum
    suppression over positions and angles (best first; an entry is dropped when one kept before
-   lies within NMS_RADIUS and ANGLE_SEPARATION bins of it) and the top-k of what remains. Local
+   lies closer than NMS_RADIUS and fewer than ANGLE_SEPARATION bins from it) and the top-k of what remains. Local
    maxima of the best angle alone kept one grasp per smooth quality hill (one per apple or box
    top) at one angle, and ranking had nothing to fall back on when that one collided (the hand
    closing across a bottle's long side);
@@ -39,7 +39,7 @@ from scenegrasp.sim.camera import Intrinsics
 DEPTH_BINS = 8
 DEPTH_STEP = 0.01  # m
 FIRST_DEPTH = 0.005  # m past the object's nearest point
-DEPTH_TOLERANCE = 0.05  # quality below a cell's best within which a deeper grasp is preferred
+DEPTH_TOLERANCE = 0.05  # quality below an angle's best at a cell within which a deeper grasp is preferred
 NMS_RADIUS = 0.02  # m between kept grasp centres of similar angle
 ANGLE_SEPARATION = 4  # angle bins (45 deg) between kept grasps at nearby centres
 WIDTH_MARGIN = 0.01  # m added to the measured object width for the pre-grasp opening

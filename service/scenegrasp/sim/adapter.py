@@ -14,7 +14,7 @@ import numpy as np
 
 from scenegrasp.geometry import invert
 from scenegrasp.sim import hand
-from scenegrasp.sim.trial import MOVE_SPEED, held_object, Motion
+from scenegrasp.sim.trial import MOVE_SPEED, Motion, held_object
 from scenegrasp.sim.world import HAND_JOINTS, World
 
 

@@ -108,7 +108,7 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
             loss_log.add(step, loss.item(), bar)
             if time.perf_counter() - start > config.max_minutes * 60:
                 break
-        pred = np.maximum(predict_grids(model, val["inputs"]) >= 0.5, val_observed)
+        pred = predict_grids(model, val["inputs"]) >= 0.5  # the mean alone, as the service meshes it
         val_iou = float(np.mean(iou(pred, val_targets)))
         history["val_epoch_step"].append(step)
         history["val_iou"].append(val_iou)
@@ -143,7 +143,7 @@ def write_card_markdown(card: dict, path: Path) -> None:
              f"(`{card['config']['data']}`); validation {card['val_pairs']:,} pairs of {card['val_objects']} val objects.",
              f"- Command: `{card['command']}`", f"- Seed {card['config']['seed']}; {card['steps']:,} steps, "
              f"{card['minutes']} min on {card['machine']}.",
-             f"- Validation objects (best epoch {v['epoch']}): IoU {v['iou']:.3f} (the observed voxels alone: {v['observed_iou']:.3f})."]
+             f"- Validation objects (best epoch {v['epoch']}): IoU {v['iou']:.3f} (the observed voxels alone: {v['observed_iou']:.3f}){v.get('note', '')}."]
     if t:
         lines += [f"- Test, YCB `{t['objects']}` ({t['views_per_object']} real-camera views per object, seed {t['seed']}, "
                   f"T = {t['samples']}):", "", "| completion | IoU | Chamfer (mm) |", "|---|---|---|"]
