@@ -137,7 +137,7 @@ def _convexity(positions: np.ndarray, normals: np.ndarray, pairs: np.ndarray) ->
     return np.sum((normals[pairs[:, 1]] - normals[pairs[:, 0]]) * step, axis=1)
 
 
-def convex_components(points: np.ndarray, viewpoint: np.ndarray, concavity: float = CONCAVITY) -> np.ndarray:
+def convex_components(points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
     """(N,) component label of each point: supervoxels connected where the surface between them
     is convex or smooth (module doc)."""
     centres, cell = _voxels(points)
@@ -156,7 +156,7 @@ def convex_components(points: np.ndarray, viewpoint: np.ndarray, concavity: floa
     pairs = np.stack([keys // n, keys % n], axis=1)
     concave_share = np.bincount(boundary, _convexity(centres, normals, touching) < -VOXEL_CONCAVITY) / np.bincount(boundary)
     smooth = np.sum(normal[pairs[:, 0]] * normal[pairs[:, 1]], axis=1) >= np.cos(SMOOTH_ANGLE)
-    convex = (_convexity(middle, normal, pairs) >= -concavity) & (concave_share <= MAX_CONCAVE_SHARE)
+    convex = (_convexity(middle, normal, pairs) >= -CONCAVITY) & (concave_share <= MAX_CONCAVE_SHARE)
     keep = pairs[smooth | convex]
     graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(n,) * 2)
     _, labels = connected_components(graph, directed=False)
@@ -174,14 +174,12 @@ def _absorb_small(labels: np.ndarray, touching: np.ndarray, min_points: int | No
     labels, touching = labels.copy(), touching[touching[:, 0] != touching[:, 1]]
     sizes = np.bincount(labels)
     while True:
-        for small in np.argsort(sizes, kind="stable"):
-            if not 0 < sizes[small] < min_points:
-                continue
-            rows = (touching == small).any(axis=1)
-            if rows.any():
-                break
-        else:
+        order = np.argsort(sizes, kind="stable")
+        small = order[(sizes[order] > 0) & (sizes[order] < min_points) & np.isin(order, touching)]
+        if not len(small):
             return labels
+        small = small[0]
+        rows = (touching == small).any(axis=1)
         others = touching[rows].sum(axis=1) - small
         target = np.bincount(others).argmax()
         labels[labels == small] = target

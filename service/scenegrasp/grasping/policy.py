@@ -13,10 +13,10 @@ For each object of the mask (or for the whole valid image when there is no mask)
    differ only in how much of the pads holds the object: the shallowest pinches its top edge and
    lets go when lifted), only where the grasp centre lies on the object; greedy non-maximum
    suppression over positions and angles (best first; an entry is dropped when one kept before
-   lies closer than NMS_RADIUS and fewer than ANGLE_SEPARATION bins from it) and the top-k of what remains. Local
-   maxima of the best angle alone kept one grasp per smooth quality hill (one per apple or box
-   top) at one angle, and ranking had nothing to fall back on when that one collided (the hand
-   closing across a bottle's long side);
+   lies closer than NMS_RADIUS and fewer than ANGLE_SEPARATION bins from it) and the top-k of
+   what remains. Local maxima of the best angle alone kept one grasp per smooth quality hill (one
+   per apple or box top) at one angle, and ranking had nothing to fall back on when that one
+   collided (the hand closing across a bottle's long side);
 4. turn each into a 6-DoF grasp in the world (approach along the optical axis, DESIGN TCP
    frame), with the jaw opening read off the depth profile along the closing axis.
 """
@@ -106,10 +106,10 @@ class GraspPolicy:
         d_best, q = choose_depths(prob)  # (A, H', W') each
         q = np.where(on_object[centre] > 0.5, q, 0.0)
         bins, rows, cols = greedy_nms(q, NMS_RADIUS / PIXEL_SIZE / STRIDE, ANGLE_SEPARATION, top_k)
-        sel = rows, cols
+        us, vs = u[rows, cols], v[rows, cols]
         angles, gdepths = bin_angles()[bins], depths[d_best[bins, rows, cols]]
-        poses = image_grasp_poses(u[sel], v[sel], angles, gdepths, metric, camera_pose)
-        widths = [_jaw_opening(image, u[sel][k], v[sel][k], angles[k], gdepths[k]) for k in range(len(angles))]
+        poses = image_grasp_poses(us, vs, angles, gdepths, metric, camera_pose)
+        widths = [_jaw_opening(image, us[k], vs[k], angles[k], gdepths[k]) for k in range(len(angles))]
         out = [Grasp(poses[k], widths[k], float(q[bins[k], rows[k], cols[k]]), obj_id, "") for k in range(len(angles))]
         timings["resample"] += t1 - t0
         timings["network"] += t2 - t1
