@@ -120,6 +120,18 @@ def test_small_segments_join_the_neighbour_they_touch_most():
     assert np.array_equal(_absorb_small(lonely, np.array([[0, 0]]), min_points=200), lonely)
 
 
+def test_touching_regions_form_groups():
+    from scenegrasp.perception import touching_groups
+
+    grid = np.stack(np.meshgrid(*[np.arange(0, 0.04, 0.004)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    points = np.vstack([grid, grid + [0.042, 0, 0], grid + [0.15, 0, 0]])  # two cubes 6 mm apart, a third 7 cm away
+    n = len(grid)
+    regions = [np.arange(n), np.arange(n, 2 * n), np.arange(2 * n, 3 * n)]
+    groups = touching_groups(points, regions)
+    assert groups[0] == groups[1] != groups[2]
+    assert len(set(touching_groups(points, [regions[0], regions[2]]))) == 2
+
+
 def test_segmentation_score_counts_correct_and_fused_objects():
     from scenegrasp.bench.segmentation import score_frame
 

@@ -188,6 +188,23 @@ def _absorb_small(labels: np.ndarray, touching: np.ndarray, min_points: int | No
         touching = touching[touching[:, 0] != touching[:, 1]]
 
 
+def touching_groups(points: np.ndarray, regions: list[np.ndarray]) -> np.ndarray:
+    """(R,) group of each region: regions whose points come within EDGE_RADIUS of each other
+    (on the VOXEL grid), directly or through others, share a group. Segmentation cuts at concave
+    creases, so one object may be several regions (a drill's handle and body); a group is what a
+    grasp on any of its regions may lift."""
+    labels = np.full(len(points), -1)
+    for k, region in enumerate(regions):
+        labels[region] = k
+    inside = labels >= 0
+    centres, cell = _voxels(points[inside])
+    voxel_label = np.zeros(len(centres), int)
+    voxel_label[cell] = labels[inside]
+    pairs = voxel_label[cKDTree(centres).query_pairs(EDGE_RADIUS, output_type="ndarray")].reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(regions),) * 2)
+    return connected_components(graph, directed=False)[1]
+
+
 def segment(points: np.ndarray, viewpoint: np.ndarray) -> list[np.ndarray]:
     """Indices of each object's points (``points`` (N, 3) world, m; ``viewpoint`` (3,) the camera
     position), largest first; every point in at most one region (module doc)."""

@@ -3,7 +3,7 @@
     filter + segment (perception) -> complete each region (completion) -> estimated scene and
     its views with the paper's noise (views) -> FC-GQ-CNN on each view (grasping.policy) ->
     drop colliding and unreachable grasps, sort by quality and closeness to the completed
-    object's centre of mass (grasping.ranking)
+    object's centre of mass and to that of the touching regions it may be part of (grasping.ranking)
 
 Methods: ``baseline`` runs the grasp network on the input view itself (the paper's FC-GQ-CNN
 baseline; no completion, so only reach is checked); ``stg`` uses the top view of the completed
@@ -20,7 +20,7 @@ import numpy as np
 
 from scenegrasp.frame import Frame
 from scenegrasp.grasping.grasp import Grasp
-from scenegrasp.perception import object_points, segment
+from scenegrasp.perception import object_points, segment, touching_groups
 
 METHODS = ("baseline", "stg", "sag")
 MAX_APPROACH_UP = 0.3  # z component of the approach above which the arm, coming from above, cannot reach
@@ -80,7 +80,7 @@ class GraspPipeline:
              sag_model: str = "all", table_z: float = 0.0) -> PlanResult:
         """Ranked grasps for ``frame`` by ``method`` (baseline, stg or sag)."""
         from scenegrasp.grasping.analytic import SceneGeometry
-        from scenegrasp.grasping.ranking import centres_of_mass, rank
+        from scenegrasp.grasping.ranking import centres_of_mass, group_centres_of_mass, rank
         from scenegrasp.views import render_views
 
         if method not in METHODS:
@@ -134,7 +134,9 @@ class GraspPipeline:
                     g.object_id = kept_ids[g.object_id - 1]
                 grasps += result.grasps
             lap("grasp")
-            centres = dict(zip(kept_ids, centres_of_mass(meshes)))
+            groups = touching_groups(points, [regions[k - 1] for k in kept_ids])
+            own, group = centres_of_mass(meshes), group_centres_of_mass(meshes, groups)
+            centres = dict(zip(kept_ids, np.stack([own, group], axis=1)))
         ranked = rank(grasps, scene, self.reach, max_grasps, centres=centres)
         lap("rank")
         timings["total"] = sum(timings.values())

@@ -13,7 +13,10 @@ by quality, minus a centre-of-mass term where the object's shape is known.
 - Order: quality - COM_WEIGHT x the distance of the grasp centre from the centre of mass of its
   object's (completed) mesh. Force closure, and so the grasp network's label, ignores gravity:
   a grasp far from the centre of mass lets a heavy or long object pivot out of the pads when it
-  is lifted. The oracle planner ranks with the same term.
+  is lifted. The oracle planner ranks with the same term. The pipeline passes two centres per
+  region, its own and that of the group of regions touching it (segmentation may cut one object,
+  a drill's handle from its body, into several), and the farther one counts: the grasp must suit
+  the region being a whole object and being part of a bigger one.
 
 Why the kinematics are written here: the solver runs damped least squares from 14 seeds, for
 both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
@@ -167,17 +170,34 @@ def centres_of_mass(meshes) -> np.ndarray:
     return np.array([(m if m.is_watertight else m.convex_hull).center_mass for m in meshes]).reshape(-1, 3)
 
 
+def group_centres_of_mass(meshes, groups: np.ndarray) -> np.ndarray:
+    """(M, 3) centre of mass of each mesh's group (``groups`` (M,) ints): the meshes of one group
+    taken as one body of uniform density."""
+    solids = [m if m.is_watertight else m.convex_hull for m in meshes]
+    volumes = np.array([abs(s.volume) for s in solids])
+    centres = centres_of_mass(meshes)
+    groups = np.asarray(groups)
+    out = np.empty_like(centres)
+    for g in np.unique(groups):
+        rows = groups == g
+        out[rows] = np.average(centres[rows], axis=0, weights=volumes[rows] + 1e-12)
+    return out
+
+
 def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_grasps: int = 20,
          max_reach_checks: int = 80, centres: dict[int, np.ndarray] | None = None) -> list[Grasp]:
     """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to
     skip) and reachable by ``reach`` (or None to skip; the best ``max_reach_checks`` collision-free
     grasps are tried in one batch); a reachable twin replaces its grasp. With ``centres``
-    (object_id -> centre of mass (3,)), grasps are ordered by quality - COM_WEIGHT x distance."""
+    (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by quality - COM_WEIGHT x
+    the distance to the farthest of their object's centres."""
     from scenegrasp.grasping.analytic import collision_free
 
     def score(g: Grasp) -> float:
         centre = (centres or {}).get(g.object_id)
-        return g.quality - (0.0 if centre is None else COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - centre)))
+        if centre is None:
+            return g.quality
+        return g.quality - COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - np.reshape(centre, (-1, 3)), axis=1).max())
 
     for g in grasps:
         g.score = score(g)
