@@ -255,3 +255,29 @@ def test_greedy_nms_keeps_spaced_grasps_on_one_smooth_hill():
     assert not (close & ~np.eye(12, dtype=bool)).any()
     assert {0, 4, 8, 12} <= set(bins[(rows == 4) & (cols == 4)].tolist())  # the summit at four angles, 45 deg apart
     assert len(greedy_nms(q, 2.0, 4, top_k=10_000)[0]) < (q > 0).sum()
+
+
+def test_policy_places_grasps_on_the_noise_free_geometry_with_fingertips_above_the_table():
+    """A 1.5 cm plate seen from above: the network rates deep grasps as well as shallow ones, so
+    the fingertips' limit (the deepest surface in the crop, less TIP_CLEARANCE) keeps every grasp
+    off the table; with the noise-free view given, a depth image scaled by 3 % (the paper's Gamma
+    noise) moves no grasp."""
+    if not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+        pytest.skip("model 'top' not shipped")
+    from scenegrasp.grasping.policy import TIP_CLEARANCE, GraspPolicy
+    from scenegrasp.sim import hand
+    from scenegrasp.views import render_views
+
+    plate = trimesh.creation.box(extents=(0.12, 0.05, 0.015))
+    plate.apply_translation([0, 0, 0.0075])
+    view = render_views(analytic.SceneGeometry([plate], cast_table=True), "stg", np.random.default_rng(0))[0]
+    policy = GraspPolicy("top")
+    clean = policy.plan(view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10).grasps
+    assert clean
+    for g in clean:
+        tip_z = g.pose[2, 3] + hand.FINGERTIP_BEYOND_TCP * g.pose[2, 2]
+        assert TIP_CLEARANCE - 0.001 <= tip_z and g.pose[2, 3] < 0.015
+    scaled = policy.plan(1.03 * view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10, geometry=view.geometry).grasps
+    assert scaled and min(abs(g.pose[2, 3] - clean[0].pose[2, 3]) for g in scaled) < 0.001
+    unplaced = policy.plan(1.03 * view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10).grasps
+    assert min(g.pose[2, 3] for g in unplaced) < -0.005  # the scaled image alone puts the TCP in the table

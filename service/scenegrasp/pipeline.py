@@ -129,7 +129,8 @@ class GraspPipeline:
             lap("render")
             policy = self.policies["top"] if method == "stg" else self.policies[sag_model]
             for view in views:
-                result = policy.plan(view.depth, view.intrinsics, view.camera_pose, view.mask, top_k=30, view=view.name)
+                result = policy.plan(view.depth, view.intrinsics, view.camera_pose, view.mask, top_k=30, view=view.name,
+                                     geometry=view.geometry)
                 for g in result.grasps:
                     g.object_id = kept_ids[g.object_id - 1]
                 grasps += result.grasps

@@ -28,13 +28,15 @@ MAX_VIEW_PX = 400
 @dataclass
 class View:
     """A rendered view: depth (H, W) m with the paper's noise, mask (H, W) int (k + 1 = mesh k,
-    0 = table or nothing), intrinsics and camera-to-world pose (4, 4)."""
+    0 = table or nothing), intrinsics, camera-to-world pose (4, 4) and the noise-free depth
+    (H, W) m it was made from."""
 
     name: str
     depth: np.ndarray
     mask: np.ndarray
     intrinsics: Intrinsics
     camera_pose: np.ndarray
+    geometry: np.ndarray
 
 
 def view_poses(view_set: str, target: np.ndarray, distance: float = VIEW_DISTANCE) -> list[tuple[str, np.ndarray]]:
@@ -65,5 +67,5 @@ def render_views(scene: SceneGeometry, view_set: str, rng: np.random.Generator) 
         intr = metric_intrinsics(VIEW_DISTANCE, size, size)
         depth, ids = raycast_depth(scene.raycaster, pose, intr)
         mask = lookup[np.clip(ids + 1, 0, len(lookup) - 1)]
-        views.append(View(name, paper_noise(depth, rng), mask, intr, pose))
+        views.append(View(name, paper_noise(depth, rng), mask, intr, pose, depth))
     return views

@@ -33,6 +33,13 @@ STRIDE = 4  # px between neighbouring outputs of the fully convolutional network
 N_ANGLES = 16
 
 
+def crop_centres(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(u, v), each (H', W'): the centre of every crop the fully convolutional network scores
+    over a metric image of ``shape`` (H, W), with H' = (H - CROP) // STRIDE + 1 (likewise W')."""
+    iy, ix = np.indices(((shape[0] - CROP) // STRIDE + 1, (shape[1] - CROP) // STRIDE + 1))
+    return ix * STRIDE + CENTRE, iy * STRIDE + CENTRE
+
+
 def bin_angles() -> np.ndarray:
     """(N_ANGLES,) angle (rad) of each bin."""
     return np.pi / 2 - (np.arange(N_ANGLES) + 0.5) * np.pi / N_ANGLES

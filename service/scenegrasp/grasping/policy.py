@@ -3,11 +3,18 @@
 For each object of the mask (or for the whole valid image when there is no mask):
 1. cut its bounding box plus half a crop out of the hole-filled depth image and resample it to a
    metric image (image_grasps.PIXEL_SIZE at the object's median depth);
-2. tile the grasp depth: DEPTH_BINS depths every DEPTH_STEP from just past the object's nearest
-   point, and run the network once over the stack (every angle bin at every crop position);
-   depths in front of the surface seen at a crop's centre are ruled out (the TCP, between the
-   pads, would be in the air: seen from the side, a low box's far top face lies well behind its
-   nearest point, and the network rated grasps in the air above it near 0.5);
+2. tile the grasp depth: DEPTH_BINS depths evenly from FIRST_DEPTH past the object's nearest
+   point to DEPTH_RANGE deeper, or to the deepest depth that keeps the fingertips TIP_CLEARANCE in
+   front of the deepest surface the crop sees (the table), and run the network once over the
+   stack (every angle bin at every crop position). The network rated grasps 6 cm deep on 1.5 cm
+   scissors as high as 1 cm deep, so every grasp it proposed there went through the table; with
+   the range cut short, a low object gets as many depths, closer together. Depths in front of the
+   surface seen at a crop's centre are ruled out too (the TCP, between the pads, would be in the
+   air: seen from the side, a low box's far top face lies well behind its nearest point, and the
+   network rated grasps in the air above it near 0.5). Given the view's noise-free depth
+   (``geometry``, a rendered view), the limit is read off it and every grasp is placed at its
+   depth below the noise-free surface at its centre: the paper's Gamma noise scales a whole view
+   by about 1.4 % (8 mm at the views' 60 cm), which moved side-view grasps into or off the object;
 3. keep, per crop position and angle bin, the deepest depth whose quality is within
    DEPTH_TOLERANCE of that angle's best (the analytic label saturates, so equally rated depths
    differ only in how much of the pads holds the object: the shallowest pinches its top edge and
@@ -28,20 +35,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from scipy.ndimage import maximum_filter
 
 from scenegrasp.grasping import fcgqcnn
 from scenegrasp.grasping.grasp import Grasp
-from scenegrasp.grasping.image_grasps import (CENTRE, CROP, PIXEL_SIZE, STRIDE, bin_angles, fill_holes,
+from scenegrasp.grasping.image_grasps import (CROP, PIXEL_SIZE, STRIDE, bin_angles, crop_centres, fill_holes,
                                                image_grasp_poses, resample_to_metric)
 from scenegrasp.sim import hand
 from scenegrasp.sim.camera import Intrinsics
 
 DEPTH_BINS = 8
-DEPTH_STEP = 0.01  # m
+DEPTH_RANGE = 0.07  # m from the first grasp depth to the last, where the fingertips' limit allows
 FIRST_DEPTH = 0.005  # m past the object's nearest point
+MIN_FIRST_DEPTH = 0.002  # m past it, where the fingertips' limit is closer than FIRST_DEPTH (a thin object)
 DEPTH_TOLERANCE = 0.05  # quality below an angle's best at a cell within which a deeper grasp is preferred
 NMS_RADIUS = 0.02  # m between kept grasp centres of similar angle
 ANGLE_SEPARATION = 4  # angle bins (45 deg) between kept grasps at nearby centres
+TIP_CLEARANCE = 0.003  # m the fingertips keep in front of the deepest surface in the crop (the table)
 WIDTH_MARGIN = 0.01  # m added to the measured object width for the pre-grasp opening
 
 
@@ -60,22 +70,26 @@ class GraspPolicy:
         self.name = str(model)
 
     def plan(self, depth: np.ndarray, intr: Intrinsics, camera_pose: np.ndarray, mask: np.ndarray | None = None,
-             top_k: int = 20, view: str = "") -> PolicyResult:
+             top_k: int = 20, view: str = "", geometry: np.ndarray | None = None) -> PolicyResult:
         """Ranked grasps (best first) from depth (H, W) m, intrinsics, camera-to-world pose (4, 4)
-        and an optional object mask (H, W) int (0 = not an object, k > 0 = object k)."""
+        and an optional object mask (H, W) int (0 = not an object, k > 0 = object k). ``geometry``
+        (H, W) m: the noise-free depth of the same view where it is known (a rendered view of the
+        estimated scene); the network still sees ``depth``, but each grasp is placed at its depth
+        below the surface at its centre in ``geometry``, and the fingertips' limit is read off it."""
         timings = {"resample": 0.0, "network": 0.0, "select": 0.0}
         filled = fill_holes(depth)
+        clean = None if geometry is None else fill_holes(geometry)
         if mask is None:
             mask = (filled > 0).astype(np.int32)
         candidates = []
         for obj in np.unique(mask[mask > 0]):
-            candidates += self._plan_object(filled, intr, camera_pose, mask == obj, int(obj), top_k, timings)
+            candidates += self._plan_object(filled, clean, intr, camera_pose, mask == obj, int(obj), top_k, timings)
         candidates.sort(key=lambda g: -g.quality)
         for g in candidates:
             g.view = view
         return PolicyResult(candidates[:top_k], {k: round(v * 1e3, 2) for k, v in timings.items()})
 
-    def _plan_object(self, depth, intr, camera_pose, obj_mask, obj_id, top_k, timings) -> list[Grasp]:
+    def _plan_object(self, depth, clean, intr, camera_pose, obj_mask, obj_id, top_k, timings) -> list[Grasp]:
         t0 = time.perf_counter()
         z = depth[obj_mask]
         z = z[z > 0]
@@ -91,24 +105,32 @@ class GraspPolicy:
         on_object, _ = resample_to_metric(obj_mask[r0:r1, c0:c1].astype(np.float32), roi_intr, z_ref)
         if min(image.shape) < CROP:
             return []
-        near = float(np.percentile(z, 1))
-        depths = near + FIRST_DEPTH + DEPTH_STEP * np.arange(DEPTH_BINS)
+        geometry = image if clean is None else resample_to_metric(clean[r0:r1, c0:c1], roi_intr, z_ref)[0]
+        u, v = crop_centres(image.shape)
+        centre = np.round(v).astype(int), np.round(u).astype(int)  # each cell's centre pixel in the metric image
+        shift = geometry[centre] - image[centre]  # (H', W') m, the noise at each cell's centre
+        farthest = maximum_filter(geometry, size=CROP)[centre]  # (H', W') deepest surface in the crop (the table)
+        deepest = farthest - TIP_CLEARANCE - hand.FINGERTIP_BEYOND_TCP - shift  # (H', W') deepest TCP depth in ``image``
+        on_cells = on_object[centre] > 0.5  # (H', W') crop centres on the object
+        if not on_cells.any():
+            return []
+        near, limit = float(np.percentile(z, 1)), float(np.median(deepest[on_cells]))
+        first = float(np.clip(limit, near + MIN_FIRST_DEPTH, near + FIRST_DEPTH))
+        depths = np.linspace(first, min(first + DEPTH_RANGE, max(limit, first)), DEPTH_BINS)
         t1 = time.perf_counter()
         with torch.no_grad():
             x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
             prob = torch.sigmoid(self.net(x)).cpu().numpy()  # (D, A, H', W')
         t2 = time.perf_counter()
-        iy, ix = np.indices(prob.shape[2:])
-        u, v = ix * STRIDE + CENTRE, iy * STRIDE + CENTRE
-        centre = np.round(v).astype(int), np.round(u).astype(int)  # each cell's centre pixel in the metric image
         surface = image[centre]  # (H', W') depth seen there
-        prob = np.where(depths[:, None, None, None] >= surface, prob, 0.0)  # the TCP at or behind that surface
+        feasible = (depths[:, None, None] >= surface) & (depths[:, None, None] <= deepest)
+        prob = np.where(feasible[:, None], prob, 0.0)
         d_best, q = choose_depths(prob)  # (A, H', W') each
-        q = np.where(on_object[centre] > 0.5, q, 0.0)
+        q = np.where(on_cells, q, 0.0)
         bins, rows, cols = greedy_nms(q, NMS_RADIUS / PIXEL_SIZE / STRIDE, ANGLE_SEPARATION, top_k)
         us, vs = u[rows, cols], v[rows, cols]
         angles, gdepths = bin_angles()[bins], depths[d_best[bins, rows, cols]]
-        poses = image_grasp_poses(us, vs, angles, gdepths, metric, camera_pose)
+        poses = image_grasp_poses(us, vs, angles, gdepths + shift[rows, cols], metric, camera_pose)
         widths = [_jaw_opening(image, us[k], vs[k], angles[k], gdepths[k]) for k in range(len(angles))]
         out = [Grasp(poses[k], widths[k], float(q[bins[k], rows[k], cols[k]]), obj_id, "") for k in range(len(angles))]
         timings["resample"] += t1 - t0
