@@ -1,7 +1,9 @@
 """Planners plug into the benchmark through one interface: a frame in, ranked grasps out.
 
 - ``oracle``: analytic robust quality on the true meshes at their true poses (the frame's
-  ground truth): the upper bound of what a planner could do with this hand. Grasps are ranked
+  ground truth): what antipodal sampling with the hand open to its full stroke finds on the true
+  geometry (a reference, not a bound: it finds no collision-free grasp on the closed scissors in
+  most poses, where the network's grasps get between blades and handles). Grasps are ranked
   by quality minus ranking.COM_WEIGHT times the distance of the grasp centre from the object's
   centre of mass: force closure ignores gravity, but a grasp far from the centre of mass lets a
   heavy object pivot out of the pads when it is lifted and turned.
