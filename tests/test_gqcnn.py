@@ -257,27 +257,48 @@ def test_greedy_nms_keeps_spaced_grasps_on_one_smooth_hill():
     assert len(greedy_nms(q, 2.0, 4, top_k=10_000)[0]) < (q > 0).sum()
 
 
+def test_depth_bins_stop_at_the_fingertips_limit():
+    from scenegrasp.grasping.policy import DEPTH_BINS, DEPTH_RANGE, FIRST_DEPTH, MIN_FIRST_DEPTH, depth_bins
+
+    tall = depth_bins(0.5, 0.7)  # a tall object: the full range
+    assert len(tall) == DEPTH_BINS and np.allclose([tall[0], tall[-1]], [0.5 + FIRST_DEPTH, 0.5 + FIRST_DEPTH + DEPTH_RANGE])
+    low = depth_bins(0.5, 0.53)  # a 3 cm range left: as many depths, closer together
+    assert len(low) == DEPTH_BINS and np.allclose([low[0], low[-1]], [0.5 + FIRST_DEPTH, 0.53])
+    assert np.allclose(np.diff(low), np.diff(low)[0])
+    assert np.allclose(depth_bins(0.5, 0.503), [0.503])  # thinner than FIRST_DEPTH above the limit: the limit
+    assert np.allclose(depth_bins(0.5, 0.501), [0.5 + MIN_FIRST_DEPTH])  # past the limit: ruled out later
+
+
 def test_policy_places_grasps_on_the_noise_free_geometry_with_fingertips_above_the_table():
-    """A 1.5 cm plate seen from above: the network rates deep grasps as well as shallow ones, so
-    the fingertips' limit (the deepest surface in the crop, less TIP_CLEARANCE) keeps every grasp
-    off the table; with the noise-free view given, a depth image scaled by 3 % (the paper's Gamma
-    noise) moves no grasp."""
+    """A 1.5 cm plate and a 4 cm box seen from above: the network rates deep grasps as well as
+    shallow ones, so the fingertips' limit (the deepest surface in the crop, less TIP_CLEARANCE)
+    keeps every grasp off the table; with the noise-free view given, a depth image scaled by 3 %
+    (the paper's Gamma noise) moves no grasp's height."""
     if not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists():
         pytest.skip("model 'top' not shipped")
     from scenegrasp.grasping.policy import TIP_CLEARANCE, GraspPolicy
     from scenegrasp.sim import hand
     from scenegrasp.views import render_views
 
-    plate = trimesh.creation.box(extents=(0.12, 0.05, 0.015))
-    plate.apply_translation([0, 0, 0.0075])
-    view = render_views(analytic.SceneGeometry([plate], cast_table=True), "stg", np.random.default_rng(0))[0]
     policy = GraspPolicy("top")
-    clean = policy.plan(view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10).grasps
-    assert clean
-    for g in clean:
-        tip_z = g.pose[2, 3] + hand.FINGERTIP_BEYOND_TCP * g.pose[2, 2]
-        assert TIP_CLEARANCE - 0.001 <= tip_z and g.pose[2, 3] < 0.015
-    scaled = policy.plan(1.03 * view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10, geometry=view.geometry).grasps
-    assert scaled and min(abs(g.pose[2, 3] - clean[0].pose[2, 3]) for g in scaled) < 0.001
-    unplaced = policy.plan(1.03 * view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10).grasps
-    assert min(g.pose[2, 3] for g in unplaced) < -0.005  # the scaled image alone puts the TCP in the table
+    for height in (0.015, 0.04):
+        block = trimesh.creation.box(extents=(0.12, 0.05, height))
+        block.apply_translation([0, 0, height / 2])
+        view = render_views(analytic.SceneGeometry([block], cast_table=True), "stg", np.random.default_rng(0))[0]
+        clean = policy.plan(view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10).grasps
+        assert clean
+        for g in clean:
+            tip_z = g.pose[2, 3] + hand.FINGERTIP_BEYOND_TCP * g.pose[2, 2]
+            assert TIP_CLEARANCE - 0.001 <= tip_z and g.pose[2, 3] < height
+        scaled = policy.plan(1.03 * view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10,
+                             geometry=view.geometry).grasps
+        assert scaled
+        for g in scaled:
+            tip_z = g.pose[2, 3] + hand.FINGERTIP_BEYOND_TCP * g.pose[2, 2]
+            assert TIP_CLEARANCE - 0.001 <= tip_z and g.pose[2, 3] < height
+        if height < 0.017:  # the plate has one depth: every grasp at the same height, noise or not
+            assert np.ptp([g.pose[2, 3] for g in clean + scaled]) < 0.001
+        unplaced = policy.plan(1.03 * view.geometry, view.intrinsics, view.camera_pose, view.mask, top_k=10).grasps
+        assert min(g.pose[2, 3] for g in unplaced) < min(g.pose[2, 3] for g in clean) - 0.01  # 3 % of 60 cm
+    with pytest.raises(ValueError, match="geometry"):
+        policy.plan(view.depth, view.intrinsics, view.camera_pose, view.mask, geometry=view.geometry[1:])

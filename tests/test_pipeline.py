@@ -104,24 +104,24 @@ def test_rank_prefers_grasps_near_the_centre_of_mass():
 
 
 def test_rank_suits_a_region_that_is_part_of_a_bigger_body():
-    from scenegrasp.grasping.ranking import group_centres_of_mass
+    from scenegrasp.grasping.ranking import centres_of_mass
 
     # a drill cut at its handle: a 4 cm handle region touching a 20 cm body region
     handle = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
     handle.apply_translation([-0.12, 0, 0.02])
     body = trimesh.creation.box(extents=(0.2, 0.04, 0.04))
     body.apply_translation([0.0, 0, 0.02])
-    together = group_centres_of_mass([handle, body], np.array([0, 0]))
+    together = centres_of_mass([handle, body], np.array([0, 0]))  # (2 meshes, own / group, 3)
     volumes = np.array([handle.volume, body.volume])
     expected = (volumes[0] * handle.center_mass + volumes[1] * body.center_mass) / volumes.sum()
-    assert np.allclose(together, expected) and np.allclose(together[0], together[1])
-    apart = group_centres_of_mass([handle, body], np.array([0, 1]))
-    assert np.allclose(apart[0], handle.center_mass) and np.allclose(apart[1], body.center_mass)
+    assert np.allclose(together[:, 1], expected) and np.allclose(together[:, 0], [handle.center_mass, body.center_mass])
+    apart = centres_of_mass([handle, body], np.array([0, 1]))
+    assert np.allclose(apart[:, 1], apart[:, 0])
     on_handle = Grasp(top_down_pose(np.array([-0.12, 0, 0.03]), np.array([0, 1.0])), 0.05, 0.95, object_id=1)
     on_body = Grasp(top_down_pose(np.array([-0.03, 0, 0.03]), np.array([0, 1.0])), 0.05, 0.85, object_id=2)
     own = {1: handle.center_mass, 2: body.center_mass}
     assert rank([on_handle, on_body], None, None, 2, centres=own) == [on_handle, on_body]
-    both = {1: np.stack([handle.center_mass, together[0]]), 2: np.stack([body.center_mass, together[1]])}
+    both = {1: together[0], 2: together[1]}
     assert rank([on_handle, on_body], None, None, 2, centres=both) == [on_body, on_handle]
 
 

@@ -80,7 +80,7 @@ class GraspPipeline:
              sag_model: str = "all", table_z: float = 0.0) -> PlanResult:
         """Ranked grasps for ``frame`` by ``method`` (baseline, stg or sag)."""
         from scenegrasp.grasping.analytic import SceneGeometry
-        from scenegrasp.grasping.ranking import centres_of_mass, group_centres_of_mass, rank
+        from scenegrasp.grasping.ranking import centres_of_mass, rank
         from scenegrasp.views import render_views
 
         if method not in METHODS:
@@ -136,8 +136,7 @@ class GraspPipeline:
                 grasps += result.grasps
             lap("grasp")
             groups = touching_groups(points, [regions[k - 1] for k in kept_ids])
-            own, group = centres_of_mass(meshes), group_centres_of_mass(meshes, groups)
-            centres = dict(zip(kept_ids, np.stack([own, group], axis=1)))
+            centres = dict(zip(kept_ids, centres_of_mass(meshes, groups)))  # own and group's, (2, 3) each
         ranked = rank(grasps, scene, self.reach, max_grasps, centres=centres)
         lap("rank")
         timings["total"] = sum(timings.values())

@@ -3,15 +3,18 @@
 For each object of the mask (or for the whole valid image when there is no mask):
 1. cut its bounding box plus half a crop out of the hole-filled depth image and resample it to a
    metric image (image_grasps.PIXEL_SIZE at the object's median depth);
-2. tile the grasp depth: DEPTH_BINS depths evenly from FIRST_DEPTH past the object's nearest
-   point to DEPTH_RANGE deeper, or to the deepest depth that keeps the fingertips TIP_CLEARANCE in
-   front of the deepest surface the crop sees (the table), and run the network once over the
-   stack (every angle bin at every crop position). The network rated grasps 6 cm deep on 1.5 cm
-   scissors as high as 1 cm deep, so every grasp it proposed there went through the table; with
-   the range cut short, a low object gets as many depths, closer together. Depths in front of the
-   surface seen at a crop's centre are ruled out too (the TCP, between the pads, would be in the
-   air: seen from the side, a low box's far top face lies well behind its nearest point, and the
-   network rated grasps in the air above it near 0.5). Given the view's noise-free depth
+2. tile the grasp depth (``depth_bins``): DEPTH_BINS depths evenly from FIRST_DEPTH past the
+   object's nearest point to DEPTH_RANGE deeper, or to the deepest depth that keeps the
+   fingertips TIP_CLEARANCE in front of the deepest surface the crop sees, and run the network
+   once over the stack (every angle bin at every crop position). From above, that surface is the
+   table: the network rated grasps 6 cm deep on 1.5 cm scissors as high as 1 cm deep, and every
+   grasp it proposed there went through the table; a low object now gets its depths closer
+   together, one object under about 1.7 cm just the limit. From the side it is the table behind
+   the object, so the limit is weak there (the pipeline's collision check against the estimated
+   scene still drops grasps into the table; the baseline has no such check). Depths in front of
+   the surface seen at a crop's centre are ruled out too (the TCP, between the pads, would be in
+   the air: seen from the side, a low box's far top face lies well behind its nearest point, and
+   the network rated grasps in the air above it near 0.5). Given the view's noise-free depth
    (``geometry``, a rendered view), the limit is read off it and every grasp is placed at its
    depth below the noise-free surface at its centre: the paper's Gamma noise scales a whole view
    by about 1.4 % (8 mm at the views' 60 cm), which moved side-view grasps into or off the object;
@@ -78,6 +81,8 @@ class GraspPolicy:
         below the surface at its centre in ``geometry``, and the fingertips' limit is read off it."""
         timings = {"resample": 0.0, "network": 0.0, "select": 0.0}
         filled = fill_holes(depth)
+        if geometry is not None and geometry.shape != depth.shape:
+            raise ValueError(f"geometry has shape {geometry.shape}, the depth image {depth.shape}")
         clean = None if geometry is None else fill_holes(geometry)
         if mask is None:
             mask = (filled > 0).astype(np.int32)
@@ -114,13 +119,12 @@ class GraspPolicy:
         on_cells = on_object[centre] > 0.5  # (H', W') crop centres on the object
         if not on_cells.any():
             return []
-        near, limit = float(np.percentile(z, 1)), float(np.median(deepest[on_cells]))
-        first = float(np.clip(limit, near + MIN_FIRST_DEPTH, near + FIRST_DEPTH))
-        depths = np.linspace(first, min(first + DEPTH_RANGE, max(limit, first)), DEPTH_BINS)
+        depths = depth_bins(float(np.percentile(z, 1)), float(np.median(deepest[on_cells])))
         t1 = time.perf_counter()
         with torch.no_grad():
             x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
             prob = torch.sigmoid(self.net(x)).cpu().numpy()  # (D, A, H', W')
+        assert prob.shape[2:] == u.shape, "crop_centres disagrees with the network's output grid"
         t2 = time.perf_counter()
         surface = image[centre]  # (H', W') depth seen there
         feasible = (depths[:, None, None] >= surface) & (depths[:, None, None] <= deepest)
@@ -137,6 +141,17 @@ class GraspPolicy:
         timings["network"] += t2 - t1
         timings["select"] += time.perf_counter() - t2
         return out
+
+
+def depth_bins(near: float, limit: float) -> np.ndarray:
+    """(D,) TCP depths (m) to try on an object whose nearest point is ``near`` and whose TCP may go
+    no deeper than ``limit`` (the fingertips' limit): DEPTH_BINS evenly from FIRST_DEPTH past
+    ``near`` to DEPTH_RANGE deeper or to ``limit``, whichever comes first. Where ``limit`` is
+    closer than FIRST_DEPTH (an object under about 1.7 cm), the one depth ``limit``, but never
+    less than MIN_FIRST_DEPTH past ``near`` (a depth beyond the limit, which the policy rules out)."""
+    first = float(np.clip(limit, near + MIN_FIRST_DEPTH, near + FIRST_DEPTH))
+    last = min(first + DEPTH_RANGE, max(limit, first))
+    return np.linspace(first, last, DEPTH_BINS) if last > first else np.array([first])
 
 
 def choose_depths(prob: np.ndarray, tolerance: float = DEPTH_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:

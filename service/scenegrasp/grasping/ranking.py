@@ -13,10 +13,13 @@ by quality, minus a centre-of-mass term where the object's shape is known.
 - Order: quality - COM_WEIGHT x the distance of the grasp centre from the centre of mass of its
   object's (completed) mesh. Force closure, and so the grasp network's label, ignores gravity:
   a grasp far from the centre of mass lets a heavy or long object pivot out of the pads when it
-  is lifted. The oracle planner ranks with the same term. The pipeline passes two centres per
-  region, its own and that of the group of regions touching it (segmentation may cut one object,
-  a drill's handle from its body, into several), and the farther one counts: the grasp must suit
-  the region being a whole object and being part of a bigger one.
+  is lifted. The oracle planner ranks with the same term on the true meshes. The pipeline
+  passes two centres per region, its own and that of the group of regions touching it
+  (segmentation may cut one object, a drill's handle from its body, into several), and the
+  farther one counts: the grasp must suit the region being a whole object and being part of a
+  bigger one. The price is in clutter, where separate objects that touch share a group: a grasp
+  at an object's own centre loses 0.05 quality per cm between its own and the group's centre,
+  which favours objects near a pile's middle (measured: clearance within noise, see README).
 
 Why the kinematics are written here: the solver runs damped least squares from 14 seeds, for
 both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
@@ -165,23 +168,20 @@ class PandaReach:
         return self.solutions(np.asarray(tcp_poses, float))[1]
 
 
-def centres_of_mass(meshes) -> np.ndarray:
-    """(M, 3) centre of mass of each mesh (its convex hull's where the mesh is not closed), uniform density."""
-    return np.array([(m if m.is_watertight else m.convex_hull).center_mass for m in meshes]).reshape(-1, 3)
-
-
-def group_centres_of_mass(meshes, groups: np.ndarray) -> np.ndarray:
-    """(M, 3) centre of mass of each mesh's group (``groups`` (M,) ints): the meshes of one group
-    taken as one body of uniform density."""
+def centres_of_mass(meshes, groups: np.ndarray | None = None) -> np.ndarray:
+    """(M, 3) centre of mass of each mesh (its convex hull's where the mesh is not closed), uniform
+    density. With ``groups`` (M,) ints, (M, 2, 3): each mesh's own centre of mass and its group's,
+    the meshes of one group taken as one body."""
     solids = [m if m.is_watertight else m.convex_hull for m in meshes]
-    volumes = np.array([abs(s.volume) for s in solids])
-    centres = centres_of_mass(meshes)
-    groups = np.asarray(groups)
-    out = np.empty_like(centres)
+    own = np.array([s.center_mass for s in solids]).reshape(-1, 3)
+    if groups is None:
+        return own
+    groups, volumes = np.asarray(groups), np.array([abs(s.volume) for s in solids])
+    group = np.empty_like(own)
     for g in np.unique(groups):
         rows = groups == g
-        out[rows] = np.average(centres[rows], axis=0, weights=volumes[rows] + 1e-12)
-    return out
+        group[rows] = np.average(own[rows], axis=0, weights=volumes[rows] + 1e-12)
+    return np.stack([own, group], axis=1)
 
 
 def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_grasps: int = 20,
