@@ -3,6 +3,7 @@
 import io
 import json
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 
 import grpc
 import numpy as np
@@ -210,6 +211,13 @@ def test_robot_client_executes_a_planned_grasp_in_the_simulated_world(server, fr
         client.close()
         assert answer.grasps and answer.timings_ms["total"] > 0
         world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
-        result = execute_first_feasible(SimAdapter(world), answer.grasps)
+        result = execute_first_feasible(SimAdapter(world), answer.grasps, min_quality=0.0)
         assert result.stage in ("done", "close", "lift", "approach")
         assert result.held == (result.stage == "done")
+    # grasps the network rates below MIN_QUALITY are not tried: the hand never leaves home
+    adapter = SimAdapter(world)
+    home = world.data.qpos.copy()
+    unlikely = [replace(g, quality=0.3) for g in answer.grasps]
+    skipped = execute_first_feasible(adapter, unlikely)
+    assert (skipped.held, skipped.stage, skipped.grasp_index) == (False, "quality", -1)
+    assert np.array_equal(world.data.qpos, home)

@@ -11,7 +11,9 @@ world frame the planner answered in (DESIGN TCP convention: z approach, y closin
 ``execute_grasp`` runs the paper's sequence: open, pre-grasp STANDOFF behind the grasp along the
 approach, approach, close, lift LIFT straight up, home. ``execute_first_feasible`` tries the
 planner's ranked grasps until one can be approached (the paper executes the first kinematically
-feasible grasp). Adapters: ``adapters.franky`` (a real Panda through franky), and the simulated
+feasible grasp), skipping those the network rates below MIN_QUALITY: in the benchmark, STG and
+SAG grasps rated under 0.5 held in 3 of 22 single-object trials and 0 of 92 clutter attempts
+(those rated 0.5 or more: 241 of 263 and 100 of 113), so a robot is better off asking again. Adapters: ``adapters.franky`` (a real Panda through franky), and the simulated
 world's adapter in the server package (``scenegrasp.sim.adapter``) for tests.
 """
 
@@ -25,6 +27,7 @@ import numpy as np
 STANDOFF = 0.08  # m behind the grasp along the approach
 LIFT = 0.20  # m
 MAX_OPENING = 0.08  # m, Franka Hand
+MIN_QUALITY = 0.5  # the grasp network's success probability below which a grasp is not tried (its label threshold)
 
 
 class MotionAdapter(Protocol):
@@ -40,7 +43,7 @@ class MotionAdapter(Protocol):
 @dataclass
 class ExecutionResult:
     """held: the gripper holds something after the lift; stage: where it stopped
-    ("done", "pre-grasp", "approach", "close", "lift")."""
+    ("done", "pre-grasp", "approach", "close", "lift", or "quality": no grasp rated high enough)."""
 
     held: bool
     stage: str
@@ -76,11 +79,16 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
 
 
 def execute_first_feasible(adapter: MotionAdapter, grasps: Sequence, standoff: float = STANDOFF,
-                           lift: float = LIFT) -> ExecutionResult:
-    """Try ``grasps`` best first; skip those whose pre-grasp pose cannot be reached."""
+                           lift: float = LIFT, min_quality: float = MIN_QUALITY) -> ExecutionResult:
+    """Try ``grasps`` (each with ``pose``, ``width`` and ``quality``) best first; skip those rated
+    below ``min_quality`` (0 tries every one) and those whose pre-grasp pose cannot be reached."""
+    tried = False
     for k, grasp in enumerate(grasps):
+        if grasp.quality < min_quality:
+            continue
+        tried = True
         result = execute_grasp(adapter, grasp, standoff, lift)
         if result.stage != "pre-grasp":
             result.grasp_index = k
             return result
-    return ExecutionResult(False, "pre-grasp", -1)
+    return ExecutionResult(False, "pre-grasp" if tried else "quality", -1)

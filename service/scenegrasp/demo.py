@@ -41,6 +41,7 @@ def draw_grasps(path: Path, frame, grasps, title: str) -> None:
 def run_demo(spec: str, angle: float, out: Path, seed: int = 0) -> list[str]:
     import torch
     from scenegrasp_client import execute_first_feasible
+    from scenegrasp_client.motion import MIN_QUALITY
 
     from scenegrasp.objects import load_objects
     from scenegrasp.pipeline import GraspPipeline
@@ -65,9 +66,12 @@ def run_demo(spec: str, angle: float, out: Path, seed: int = 0) -> list[str]:
         torch.manual_seed(seed)
         result = pipeline.plan(frame, method, max_grasps=10, seed=seed)
         outcome = execute_first_feasible(SimAdapter(scene()), result.grasps) if result.grasps else None
-        verdict = "no grasp" if outcome is None else ("held" if outcome.held else f"failed at {outcome.stage}")
+        if outcome is None or outcome.stage == "quality":
+            verdict = "no grasp" if outcome is None else f"no grasp rated {MIN_QUALITY} or more"
+        else:
+            verdict = "held" if outcome.held else f"failed at {outcome.stage}"
         line = (f"{method}: {len(result.objects)} object(s), {len(result.grasps)} grasp(s), "
-                f"{result.timings_ms['total']:.0f} ms; best grasp executed in simulation: {verdict}")
+                f"{result.timings_ms['total']:.0f} ms; first feasible grasp executed in simulation: {verdict}")
         draw_grasps(out / f"demo_{method}.png", frame, result.grasps, f"{method} ({angle:g} deg camera): {verdict}")
         lines.append(line)
     return lines
