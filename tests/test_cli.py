@@ -64,3 +64,15 @@ def test_bench_single_writes_results_report_and_pngs(tmp_path):
     assert (tmp_path / "report.md").read_text().count("|") > 20
     assert (tmp_path / "per_object.png").stat().st_size > 1000 and list(tmp_path.glob("view_*.png"))
     assert np.isfinite(result["timing"]["oracle"]["planning_median_s"])
+
+
+def test_clutter_report_counts_the_scenes_each_object_was_left_in():
+    from scenegrasp.bench.report import _not_cleared_lines
+
+    def trial(planner, scene, obj, success):
+        return {"planner": planner, "scene": scene, "object": obj, "success": success}
+
+    trials = [trial("stg", 0, "a", True), trial("stg", 0, "b", False), trial("stg", 1, "a", True),
+              trial("stg", 1, "b", True), trial("naive", 0, "", False), trial("naive", 1, "a", True)]
+    lines = _not_cleared_lines(trials, ["a", "/meshes/b.obj"], scenes=2)
+    assert lines[-2:] == ["| a | 1 | 0 |", "| b | 2 | 1 |"]  # columns: naive, stg

@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 from scipy.stats import wilcoxon  # noqa: E402
 
 from scenegrasp.geometry import invert, transform_points  # noqa: E402
+from scenegrasp.objects import object_names  # noqa: E402
 from scenegrasp.sim import hand  # noqa: E402
 
 PAPER_SINGLE = {"FC-GQ-CNN (paper)": {90: 69.23, 45: 40.00, 30: 49.23, "mean": 46.85},
@@ -150,6 +151,7 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
     lines += ["", "| attempts | " + " | ".join(str(summary[p]["attempts"]) for p in planners) + " |",
               "| grasp success rate (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |",
               "| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
+    lines += _not_cleared_lines(trials, object_names(meta["objects"]), meta["scenes"])
     lines += _failure_lines(trials) + _wilcoxon_lines(tests, "scenes")
     lines += ["", "![per scene](per_scene.png)", ""] + [f"![{p.name}]({p.name})" for p in sorted(out.glob("view_*.png"))]
     (out / "report.md").write_text("\n".join(lines) + "\n")
@@ -163,6 +165,18 @@ def _timing(trials: list[dict]) -> dict:
         out[p] = {"planning_median_s": float(np.median([t["planning_time_s"] for t in mine])),
                   "trial_median_s": float(np.median([t["trial_wall_s"] for t in mine]))}
     return out
+
+
+def _not_cleared_lines(trials: list[dict], names: list[str], scenes: int) -> list[str]:
+    """A table of how many scenes each object was not grasped in, per planner."""
+    planners = sorted({t["planner"] for t in trials})
+    lines = ["", f"## Objects not cleared (scenes out of {scenes})", "", "| object | " + " | ".join(planners) + " |",
+             "|---" * (1 + len(planners)) + "|"]
+    for name in (Path(n).stem for n in names):  # a folder SPEC names files; their objects are named by stem
+        left = [scenes - len({t["scene"] for t in trials if t["planner"] == p and t["success"] and t["object"] == name})
+                for p in planners]
+        lines.append(f"| {name} | " + " | ".join(map(str, left)) + " |")
+    return lines
 
 
 def _failure_lines(trials: list[dict]) -> list[str]:
