@@ -13,7 +13,8 @@ approach, approach, close, lift LIFT straight up, home. ``execute_first_feasible
 planner's ranked grasps until one can be approached (the paper executes the first kinematically
 feasible grasp), skipping those the network rates below MIN_QUALITY: in the benchmark, STG and
 SAG grasps rated under 0.5 held in 3 of 22 single-object trials and 0 of 92 clutter attempts
-(those rated 0.5 or more: 241 of 263 and 100 of 113), so a robot is better off asking again. Adapters: ``adapters.franky`` (a real Panda through franky), and the simulated
+(those rated 0.5 or more: 241 of 263 and 100 of 113), so a robot is better off asking again.
+Adapters: ``adapters.franky`` (a real Panda through franky), and the simulated
 world's adapter in the server package (``scenegrasp.sim.adapter``) for tests.
 """
 
