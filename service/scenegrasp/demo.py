@@ -66,8 +66,10 @@ def run_demo(spec: str, angle: float, out: Path, seed: int = 0) -> list[str]:
         torch.manual_seed(seed)
         result = pipeline.plan(frame, method, max_grasps=10, seed=seed)
         outcome = execute_first_feasible(SimAdapter(scene()), result.grasps) if result.grasps else None
-        if outcome is None or outcome.stage == "quality":
-            verdict = "no grasp" if outcome is None else f"no grasp rated {MIN_QUALITY} or more"
+        if outcome is None:
+            verdict = "no grasp"
+        elif outcome.stage == "quality":
+            verdict = f"no grasp rated {MIN_QUALITY} or more"
         else:
             verdict = "held" if outcome.held else f"failed at {outcome.stage}"
         line = (f"{method}: {len(result.objects)} object(s), {len(result.grasps)} grasp(s), "
