@@ -20,5 +20,5 @@ command -v "$PY" >/dev/null || PY=python3
 # torch first and pinned: an unpinned torch pulls a multi-GB CUDA build.
 # TORCH_INDEX_URL picks another wheel index (the Dockerfile's CUDA variant).
 .venv/bin/pip install -q "torch==${TORCH_VERSION:-2.13.0}" ${TORCH_INDEX_URL:+--index-url "$TORCH_INDEX_URL"}
-.venv/bin/pip install -q -e ".[ml,serve,test,cluster]" -e ./client
+.venv/bin/pip install -q -e ./client -e ".[serve,sim,train,cluster,test]"
 echo "set-up done: $(.venv/bin/python -c 'import scenegrasp, torch, mujoco; print("scenegrasp", scenegrasp.__version__, "torch", torch.__version__, "mujoco", mujoco.__version__)')"

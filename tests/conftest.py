@@ -6,7 +6,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import trimesh  # noqa: E402
 
-from scenegrasp.objects import ObjectModel  # noqa: E402
+from scenegrasp.sim.objects import ObjectModel  # noqa: E402
 
 
 def make_box(extents=(0.05, 0.07, 0.10), mass=0.3) -> ObjectModel:

@@ -1,7 +1,7 @@
 import numpy as np
 
-from scenegrasp.geometry import make_pose
-from scenegrasp.grasping.analytic import SceneGeometry, collision_free, plan_on_meshes, robust_quality
+from scenegrasp.core.geometry import make_pose
+from scenegrasp.core.grasping.analytic import SceneGeometry, collision_free, plan_on_meshes, robust_quality
 from tests.conftest import make_box
 
 DOWN_X = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # approach down, close along world x

@@ -5,13 +5,13 @@ import sys
 import numpy as np
 
 from scenegrasp.cli import main
-from scenegrasp.frame import Frame
+from scenegrasp.core.frame import Frame
 
 
 def test_demo_plans_draws_and_executes(tmp_path, capsys):
     import pytest
 
-    from scenegrasp.completion.network import WEIGHTS_DIR
+    from scenegrasp.core.checkpoint import WEIGHTS_DIR
 
     if not (WEIGHTS_DIR / "completion.pt").exists():
         pytest.skip("completion model not shipped")
@@ -24,7 +24,7 @@ def test_demo_plans_draws_and_executes(tmp_path, capsys):
 def test_eval_gqcnn_writes_metrics(tmp_path):
     import json
 
-    from scenegrasp.grasping.fcgqcnn import WEIGHTS_DIR
+    from scenegrasp.core.checkpoint import WEIGHTS_DIR
 
     if not (WEIGHTS_DIR / "gqcnn_top.pt").exists():
         import pytest

@@ -7,11 +7,12 @@ import pytest
 import torch
 import trimesh
 
-from scenegrasp.completion import network
-from scenegrasp.completion.complete import occupancy_mesh
-from scenegrasp.completion.voxel import CENTRE_FRACTION, FILL, GRID, Framing, inside_convex_pieces
-from scenegrasp.geometry import camera_on_sphere
-from scenegrasp.objects import make_primitive
+from scenegrasp.core import checkpoint
+from scenegrasp.core.completion import network
+from scenegrasp.core.completion.complete import occupancy_mesh
+from scenegrasp.core.completion.voxel import CENTRE_FRACTION, FILL, GRID, Framing, inside_convex_pieces
+from scenegrasp.core.geometry import camera_on_sphere
+from scenegrasp.sim.objects import make_primitive
 from scenegrasp.training import completion_data, completion_train
 
 
@@ -97,7 +98,7 @@ def test_tiny_training_run_lowers_the_loss(tmp_path):
 
 
 def test_shipped_weights_reproduce_their_card():
-    path = network.WEIGHTS_DIR / "completion.json"
+    path = checkpoint.WEIGHTS_DIR / "completion.json"
     if not path.exists():
         pytest.skip("completion model not shipped")
     card = json.loads(path.read_text())

@@ -1,11 +1,12 @@
 import numpy as np
 import pytest
 
-from scenegrasp.frame import Frame
-from scenegrasp.geometry import transform_points
-from scenegrasp.objects import load_ycb
-from scenegrasp.perception import object_points, segment
-from scenegrasp.sim.camera import KINECT, DepthRenderer, Intrinsics, backproject, real_camera_pose
+from scenegrasp.core.camera import KINECT, Intrinsics, backproject
+from scenegrasp.core.frame import Frame
+from scenegrasp.core.geometry import transform_points
+from scenegrasp.core.perception import object_points, segment
+from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+from scenegrasp.sim.objects import load_ycb
 from scenegrasp.sim.scenes import capture, single_object_scene
 
 
@@ -60,7 +61,7 @@ def test_table_is_removed_from_object_points(apple_world, rng):
 
 
 def test_sag_views_are_the_upper_dodecahedron_faces():
-    from scenegrasp.geometry import dodecahedron_upper_half
+    from scenegrasp.core.geometry import dodecahedron_upper_half
 
     target = np.array([0.0, 0.0, 0.05])
     views = dodecahedron_upper_half(target, 0.6)
@@ -109,7 +110,7 @@ def test_segmentation_splits_touching_objects_but_not_a_box():
 
 
 def test_small_segments_join_the_neighbour_they_touch_most():
-    from scenegrasp.perception import _absorb_small
+    from scenegrasp.core.perception import _absorb_small
 
     labels = np.repeat([0, 1, 2, 3], [500, 50, 300, 10])
     touching = np.array([[1, 0], [0, 1], [1, 0], [1, 2], [3, 2], [0, 0], [2, 0]])  # segment labels of touching voxel pairs
@@ -121,7 +122,7 @@ def test_small_segments_join_the_neighbour_they_touch_most():
 
 
 def test_touching_regions_form_groups():
-    from scenegrasp.perception import touching_groups
+    from scenegrasp.core.perception import touching_groups
 
     grid = np.stack(np.meshgrid(*[np.arange(0, 0.04, 0.004)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
     points = np.vstack([grid, grid + [0.042, 0, 0], grid + [0.15, 0, 0]])  # two cubes 6 mm apart, a third 7 cm away

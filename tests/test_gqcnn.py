@@ -7,12 +7,23 @@ import pytest
 import torch
 import trimesh
 
-from scenegrasp.geometry import camera_on_sphere, is_rigid, make_pose
-from scenegrasp.grasping import analytic, fcgqcnn
-from scenegrasp.grasping.image_grasps import (CENTRE, CROP, N_ANGLES, PIXEL_SIZE, angle_bins, bin_angles,
-                                               extract_crops, image_grasp_poses, metric_intrinsics, project_grasps,
-                                               resample_to_metric)
-from scenegrasp.sim.camera import KINECT, raycast_depth
+from scenegrasp.core import checkpoint
+from scenegrasp.core.camera import KINECT, raycast_depth
+from scenegrasp.core.geometry import camera_on_sphere, is_rigid, make_pose
+from scenegrasp.core.grasping import analytic, fcgqcnn
+from scenegrasp.core.grasping.image_grasps import (
+    CENTRE,
+    CROP,
+    N_ANGLES,
+    PIXEL_SIZE,
+    angle_bins,
+    bin_angles,
+    extract_crops,
+    image_grasp_poses,
+    metric_intrinsics,
+    project_grasps,
+    resample_to_metric,
+)
 from scenegrasp.training import gqcnn_data, gqcnn_train
 
 
@@ -176,7 +187,7 @@ def test_raycast_depth_sees_the_box_top():
 @pytest.mark.parametrize("name", ["top", "all"])
 def test_shipped_weights_reproduce_their_card(name):
     """The card's fast-subset figure (YCB test objects, labelled analytically) comes out again."""
-    card_path = fcgqcnn.WEIGHTS_DIR / f"gqcnn_{name}.json"
+    card_path = checkpoint.WEIGHTS_DIR / f"gqcnn_{name}.json"
     if not card_path.exists():
         pytest.skip(f"model {name!r} not shipped")
     card = json.loads(card_path.read_text())
@@ -190,9 +201,9 @@ def test_shipped_weights_reproduce_their_card(name):
 
 
 def test_policy_plans_grasps_on_a_box_seen_at_45_degrees():
-    if not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+    if not (checkpoint.WEIGHTS_DIR / "gqcnn_top.pt").exists():
         pytest.skip("model 'top' not shipped")
-    from scenegrasp.grasping.policy import GraspPolicy
+    from scenegrasp.core.grasping.policy import GraspPolicy
 
     box = _box_on_table()
     scene = analytic.SceneGeometry([box], cast_table=True)
@@ -213,9 +224,9 @@ def test_policy_plans_grasps_on_a_box_seen_at_45_degrees():
 def test_policy_grasps_are_not_in_the_air_above_a_low_box(elevation):
     """Seen from the side, a low box's far top face lies well behind its nearest point: depths in
     front of the surface at a grasp's centre would put the TCP in the air above it."""
-    if not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+    if not (checkpoint.WEIGHTS_DIR / "gqcnn_top.pt").exists():
         pytest.skip("model 'top' not shipped")
-    from scenegrasp.grasping.policy import GraspPolicy
+    from scenegrasp.core.grasping.policy import GraspPolicy
 
     box = trimesh.creation.box(extents=(0.18, 0.09, 0.04))
     box.apply_translation([0, 0, 0.02])
@@ -227,7 +238,7 @@ def test_policy_grasps_are_not_in_the_air_above_a_low_box(elevation):
 
 
 def test_policy_takes_the_deepest_near_best_depth_per_angle():
-    from scenegrasp.grasping.policy import choose_depths
+    from scenegrasp.core.grasping.policy import choose_depths
 
     prob = np.zeros((3, 2, 1, 2))  # 3 depths (shallow first), 2 angles, a 1 x 2 grid of cells
     prob[:, 0, 0, 0] = [0.97, 0.94, 0.60]  # the middle depth is within 0.035 of the best
@@ -241,7 +252,7 @@ def test_policy_takes_the_deepest_near_best_depth_per_angle():
 def test_greedy_nms_keeps_spaced_grasps_on_one_smooth_hill():
     """One smooth quality hill (an apple's top) yields several grasps, best first, each far enough
     in position or angle from the ones kept before (local maxima alone keep only the summit)."""
-    from scenegrasp.grasping.policy import greedy_nms
+    from scenegrasp.core.grasping.policy import greedy_nms
 
     iy, ix = np.indices((9, 9))
     hill = np.exp(-((iy - 4) ** 2 + (ix - 4) ** 2) / 20.0)
@@ -258,7 +269,7 @@ def test_greedy_nms_keeps_spaced_grasps_on_one_smooth_hill():
 
 
 def test_depth_bins_stop_at_the_fingertips_limit():
-    from scenegrasp.grasping.policy import DEPTH_BINS, DEPTH_RANGE, FIRST_DEPTH, MIN_FIRST_DEPTH, depth_bins
+    from scenegrasp.core.grasping.policy import DEPTH_BINS, DEPTH_RANGE, FIRST_DEPTH, MIN_FIRST_DEPTH, depth_bins
 
     tall = depth_bins(0.5, 0.7)  # a tall object: the full range
     assert len(tall) == DEPTH_BINS and np.allclose([tall[0], tall[-1]], [0.5 + FIRST_DEPTH, 0.5 + FIRST_DEPTH + DEPTH_RANGE])
@@ -274,11 +285,11 @@ def test_policy_places_grasps_on_the_noise_free_geometry_with_fingertips_above_t
     shallow ones, so the fingertips' limit (the deepest surface in the crop, less TIP_CLEARANCE)
     keeps every grasp off the table; with the noise-free view given, a depth image scaled by 3 %
     (the paper's Gamma noise) moves no grasp's height."""
-    if not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+    if not (checkpoint.WEIGHTS_DIR / "gqcnn_top.pt").exists():
         pytest.skip("model 'top' not shipped")
-    from scenegrasp.grasping.policy import TIP_CLEARANCE, GraspPolicy
-    from scenegrasp.sim import hand
-    from scenegrasp.views import render_views
+    from scenegrasp.core import hand
+    from scenegrasp.core.grasping.policy import TIP_CLEARANCE, GraspPolicy
+    from scenegrasp.core.views import render_views
 
     policy = GraspPolicy("top")
     for height in (0.015, 0.04):

@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from scenegrasp.sim.camera import KINECT
-from scenegrasp.sim.sensor import PAPER_GP_SIGMA, gp_noise, kinect_depth, paper_noise
+from scenegrasp.core.camera import KINECT
+from scenegrasp.core.noise import PAPER_GP_SIGMA, gp_noise, paper_noise
+from scenegrasp.sim.sensor import kinect_depth
 
 
 def test_paper_gamma_has_the_papers_moments(rng):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from scenegrasp import objects
+from scenegrasp.sim import objects
 
 
 def test_dev_specs_name_the_papers_sets():

@@ -7,11 +7,11 @@ import pytest
 import trimesh
 
 from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make_frame, parse_request_json
-from scenegrasp.geometry import is_rigid
-from scenegrasp.grasping.analytic import SceneGeometry
-from scenegrasp.grasping.grasp import Grasp, grasp_frames, top_down_pose
-from scenegrasp.grasping.ranking import PandaReach, rank
-from scenegrasp.views import render_views, view_poses
+from scenegrasp.core.geometry import is_rigid
+from scenegrasp.core.grasping.analytic import SceneGeometry
+from scenegrasp.core.grasping.grasp import Grasp, grasp_frames, top_down_pose
+from scenegrasp.core.grasping.ranking import PandaReach, rank
+from scenegrasp.core.views import render_views, view_poses
 
 
 def _box(x=0.0, size=0.05):
@@ -64,15 +64,16 @@ def test_panda_reach_inside_and_outside_its_workspace(reach):
 
 
 def test_panda_kinematics_match_pybullet(reach):
+    """The chain shipped in core/robots (what the reach check uses) against pybullet's own Panda URDF."""
     import pybullet as pb
+    import pybullet_data
 
-    from scenegrasp.geometry import quat_xyzw
-    from scenegrasp.grasping.ranking import panda_urdf
+    from scenegrasp.core.geometry import quat_xyzw
 
     client = pb.connect(pb.DIRECT)
     try:
-        robot = pb.loadURDF(panda_urdf(), reach.base_pose[:3, 3].tolist(), quat_xyzw(reach.base_pose[:3, :3]).tolist(),
-                            useFixedBase=True, physicsClientId=client)
+        robot = pb.loadURDF(f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf", reach.base_pose[:3, 3].tolist(),
+                            quat_xyzw(reach.base_pose[:3, :3]).tolist(), useFixedBase=True, physicsClientId=client)
         hand = [pb.getJointInfo(robot, j, physicsClientId=client)[12] for j in range(pb.getNumJoints(robot, physicsClientId=client))].index(b"panda_hand")
         qs = np.random.default_rng(3).uniform(reach.lower, reach.upper, (10, 7))
         poses, _, _ = reach.forward(qs)
@@ -92,19 +93,20 @@ def test_panda_kinematics_match_pybullet(reach):
 
 
 def test_rank_prefers_grasps_near_the_centre_of_mass():
-    from scenegrasp.grasping.ranking import centres_of_mass
+    from scenegrasp.core.grasping.ranking import centres_of_mass
 
     bar = trimesh.creation.box(extents=(0.3, 0.04, 0.04))
     centre = centres_of_mass([bar])[0]
     assert np.allclose(centre, 0.0, atol=1e-9)
     end = Grasp(top_down_pose(np.array([0.13, 0, 0.02]), np.array([0, 1.0])), 0.05, 0.9, object_id=1)
     middle = Grasp(top_down_pose(np.array([0.01, 0, 0.02]), np.array([0, 1.0])), 0.05, 0.8, object_id=1)
-    assert rank([end, middle], None, None, 2) == [end, middle]
-    assert rank([end, middle], None, None, 2, centres={1: centre}) == [middle, end]
+    assert [g.quality for g in rank([end, middle], None, None, 2)] == [end.quality, middle.quality]
+    assert [g.quality for g in rank([end, middle], None, None, 2, centres={1: centre})] == [middle.quality, end.quality]
+    assert end.score is None and middle.score is None  # ranking scores copies; the grasps it was given are unchanged
 
 
 def test_rank_suits_a_region_that_is_part_of_a_bigger_body():
-    from scenegrasp.grasping.ranking import centres_of_mass
+    from scenegrasp.core.grasping.ranking import centres_of_mass
 
     # a drill cut at its handle: a 4 cm handle region touching a 20 cm body region
     handle = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
@@ -120,9 +122,9 @@ def test_rank_suits_a_region_that_is_part_of_a_bigger_body():
     on_handle = Grasp(top_down_pose(np.array([-0.12, 0, 0.03]), np.array([0, 1.0])), 0.05, 0.95, object_id=1)
     on_body = Grasp(top_down_pose(np.array([-0.03, 0, 0.03]), np.array([0, 1.0])), 0.05, 0.85, object_id=2)
     own = {1: handle.center_mass, 2: body.center_mass}
-    assert rank([on_handle, on_body], None, None, 2, centres=own) == [on_handle, on_body]
+    assert [g.quality for g in rank([on_handle, on_body], None, None, 2, centres=own)] == [on_handle.quality, on_body.quality]
     both = {1: together[0], 2: together[1]}
-    assert rank([on_handle, on_body], None, None, 2, centres=both) == [on_body, on_handle]
+    assert [g.quality for g in rank([on_handle, on_body], None, None, 2, centres=both)] == [on_body.quality, on_handle.quality]
 
 
 def test_rank_drops_colliding_and_unreachable_grasps(reach):
@@ -131,8 +133,8 @@ def test_rank_drops_colliding_and_unreachable_grasps(reach):
     inside = Grasp(top_down_pose(np.array([0.02, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.9)  # a finger inside the box
     far = Grasp(top_down_pose(np.array([0, 1.2, 0.035]), np.array([1.0, 0])), 0.06, 0.8)
     out = rank([good, inside, far], scene, reach, max_grasps=5)
-    assert out == [good]
-    assert rank([good, far], None, None, 1) == [far]  # nothing checked: best quality first
+    assert [g.quality for g in out] == [good.quality]
+    assert [g.quality for g in rank([good, far], None, None, 1)] == [far.quality]  # nothing checked: best quality first
 
 
 def _npy(a) -> bytes:
@@ -142,18 +144,19 @@ def _npy(a) -> bytes:
 
 
 def test_request_validation_names_fields():
-    ok = '{"intrinsics": {"fx": 500, "fy": 500, "cx": 32, "cy": 24}, "camera_pose": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}'
+    ok = ('{"intrinsics": {"fx_px": 500, "fy_px": 500, "cx_px": 32, "cy_px": 24}, '
+          '"camera_pose": {"position_m": [0, 0, 1], "orientation_xyzw": [1, 0, 0, 0]}}')
     model = parse_request_json(ok)
     assert model.method == "stg" and model.max_grasps == 10 and model.options.seed == 0
-    with pytest.raises(RequestError) as err:
-        parse_request_json(ok.replace('"fx": 500', '"fx": "x"'))
-    assert err.value.field == "request.intrinsics.fx"
-    with pytest.raises(RequestError) as err:
-        parse_request_json(ok[:-1] + ', "method": "x"}')
-    assert err.value.field == "request.method"
-    with pytest.raises(RequestError) as err:
-        parse_request_json(ok.replace("[0,0,0,1]]", "[0,0,0,2]]"))
-    assert err.value.field == "request.camera_pose"
+    assert np.allclose(model.camera_pose.matrix(), [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 1], [0, 0, 0, 1]])  # looking down
+    for broken, field in [(ok.replace('"fx_px": 500', '"fx_px": "x"'), "request.intrinsics.fx_px"),
+                          (ok[:-1] + ', "method": "x"}', "request.method"),
+                          (ok.replace("[1, 0, 0, 0]", "[1, 0, 0, 1]"), "request.camera_pose.orientation_xyzw"),
+                          (ok.replace("[0, 0, 1]", "[0, NaN, 1]"), "request.camera_pose.position_m"),
+                          (ok[:-1] + ', "options": {"seed": -1}}', "request.options.seed")]:
+        with pytest.raises(RequestError) as err:
+            parse_request_json(broken)
+        assert err.value.field == field, broken
     depth = np.full((48, 64), 0.8, np.float32)
     depth[0, 0] = np.nan
     assert decode_depth(_npy(depth))[0, 0] == 0.0
@@ -164,5 +167,5 @@ def test_request_validation_names_fields():
     frame = make_frame(check_depth(np.full((48, 64), 0.8, np.float32)), model)
     assert frame.intrinsics.width == 64
     with pytest.raises(RequestError) as err:
-        make_frame(check_depth(np.full((48, 64), 0.8, np.float32)), parse_request_json(ok.replace('"cx": 32', '"cx": 99')))
-    assert err.value.field == "request.intrinsics.cx"
+        make_frame(check_depth(np.full((48, 64), 0.8, np.float32)), parse_request_json(ok.replace('"cx_px": 32', '"cx_px": 99')))
+    assert err.value.field == "request.intrinsics.cx_px"

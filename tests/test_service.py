@@ -11,12 +11,11 @@ import pytest
 import requests
 
 from scenegrasp.api.server import loopback_server
-from scenegrasp.completion import network
-from scenegrasp.geometry import is_rigid
-from scenegrasp.grasping import fcgqcnn
+from scenegrasp.core.checkpoint import WEIGHTS_DIR
+from scenegrasp.core.geometry import is_rigid, quat_xyzw
 
-pytestmark = pytest.mark.skipif(not (fcgqcnn.WEIGHTS_DIR / "gqcnn_top.pt").exists()
-                                or not (network.WEIGHTS_DIR / "completion.pt").exists(), reason="weights not shipped")
+pytestmark = pytest.mark.skipif(not (WEIGHTS_DIR / "gqcnn_top.pt").exists()
+                                or not (WEIGHTS_DIR / "completion.pt").exists(), reason="weights not shipped")
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +26,9 @@ def server():
 
 @pytest.fixture(scope="module")
 def frame():
-    from scenegrasp.objects import load_objects
-    from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
     from scenegrasp.sim.scenes import capture, single_object_scene
 
     world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
@@ -44,22 +44,28 @@ def _npy(array) -> bytes:
 
 def _body(frame, **overrides) -> dict:
     K = frame.K
-    body = {"intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
-            "camera_pose": frame.camera_pose.tolist(), "method": "stg", "max_grasps": 5, "options": {"seed": 0}}
+    pose = {"position_m": frame.camera_pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(frame.camera_pose[:3, :3]).tolist()}
+    body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
+            "camera_pose": pose, "method": "stg", "max_grasps": 5, "options": {"seed": 0}}
     body.update(overrides)
     return body
 
 
-def _post(server, depth_bytes: bytes, body: dict):
-    return requests.post(f"{server['url']}/v1/plan", files={"depth": ("d.npy", depth_bytes)},
+def _post(server, depth_bytes: bytes, body: dict, version: str = "v2"):
+    return requests.post(f"{server['url']}/{version}/plan", files={"depth": ("d.npy", depth_bytes)},
                          data={"request": json.dumps(body)}, timeout=120)
+
+
+def _positions(answer: dict) -> list:
+    return [g["pose"]["position_m"] for g in answer["grasps"]]
 
 
 def test_health_metrics_and_docs(server):
     assert requests.get(f"{server['url']}/healthz").json() == {"status": "ok"}
     assert requests.get(f"{server['url']}/readyz").json()["ready"] is True
     assert requests.get(f"{server['url']}/docs").status_code == 200
-    assert "/v1/plan" in requests.get(f"{server['url']}/openapi.json").json()["paths"]
+    paths = requests.get(f"{server['url']}/openapi.json").json()["paths"]
+    assert "/v2/plan" in paths and paths["/v1/plan"]["post"]["deprecated"] is True
 
 
 @pytest.mark.parametrize("method", ["baseline", "stg", "sag"])
@@ -71,15 +77,39 @@ def test_http_plan_answers_the_wire_contract(server, frame, method):
     assert len(a["objects"]) >= 1 and 1 <= len(a["grasps"]) <= 5
     for g in a["grasps"]:
         m = np.array(g["matrix"])
-        assert is_rigid(m) and np.allclose(m[:3, 3], g["position"])
-        assert abs(np.linalg.norm(g["quaternion_xyzw"]) - 1) < 1e-6 and 0 < g["width"] <= 0.08 and 0 <= g["quality"] <= 1
+        assert is_rigid(m) and np.allclose(m[:3, 3], g["pose"]["position_m"])
+        assert np.allclose(quat_xyzw(m[:3, :3]), g["pose"]["orientation_xyzw"])
+        assert 0 < g["width_m"] <= 0.08 and 0 <= g["quality"] <= 1
         assert np.linalg.norm(m[:2, 3]) < 0.15  # on the brick, near the workspace centre
     scores = [g["score"] for g in a["grasps"]]  # ranked by quality minus the centre-of-mass term
     assert scores == sorted(scores, reverse=True) and all(g["score"] <= g["quality"] + 1e-9 for g in a["grasps"])
     stages = {"filter", "segment", "grasp", "rank", "total"} | ({"complete", "render"} if method != "baseline" else set())
     assert stages <= set(a["timings_ms"])
+    views = {(g["view"]["kind"], g["view"]["name"]) for g in a["grasps"]}
     if method == "sag":
-        assert {g["view"] for g in a["grasps"]} <= {"top", "side0", "side1", "side2", "side3", "side4"}
+        assert views <= {("top", "top")} | {("side", f"side{k}") for k in range(5)}
+    else:
+        assert views == {("input", "input")} if method == "baseline" else {("top", "top")}
+    assert {o["id"] for o in a["objects"]} >= {g["object_id"] for g in a["grasps"]}
+    for o in a["objects"]:
+        assert o["point_count"] > 0 and np.all(np.array(o["bounds_min_m"]) <= np.array(o["bounds_max_m"]))
+
+
+def test_v1_plan_stays_readable(server, frame):
+    """POST /v1/plan takes the v1 request and answers the v1 names, the same grasps as /v2/plan."""
+    K = frame.K
+    v1 = {"intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
+          "camera_pose": frame.camera_pose.tolist(), "method": "stg", "max_grasps": 5, "options": {"seed": 0, "sag_model": "all"}}
+    old = _post(server, _npy(frame.depth), v1, "v1")
+    assert old.status_code == 200, old.text
+    new = _post(server, _npy(frame.depth), _body(frame)).json()
+    old = old.json()
+    assert old["grasps"] and set(old["grasps"][0]) == {"position", "quaternion_xyzw", "matrix", "width", "quality", "score",
+                                                        "object_id", "view"}
+    assert np.allclose([g["position"] for g in old["grasps"]], _positions(new), atol=1e-6)
+    assert [o["points"] for o in old["objects"]] == [o["point_count"] for o in new["objects"]]
+    bad = _post(server, _npy(frame.depth), v1 | {"camera_pose": np.eye(3).tolist()}, "v1")
+    assert bad.status_code == 422 and bad.json()["error"]["field"] == "request.camera_pose"
 
 
 def test_png_millimetres_give_the_same_answer(server, frame):
@@ -90,17 +120,20 @@ def test_png_millimetres_give_the_same_answer(server, frame):
     Image.fromarray(mm).save(buf, format="PNG")
     a = _post(server, buf.getvalue(), _body(frame, method="baseline")).json()
     b = _post(server, _npy(mm.astype(np.float32) / 1000), _body(frame, method="baseline")).json()
-    assert [g["position"] for g in a["grasps"]] == [g["position"] for g in b["grasps"]]
+    assert a["grasps"] and _positions(a) == _positions(b)
 
 
 def _grpc_request(frame, **kw):
     from scenegrasp_client._proto import planner_pb2
 
-    d = frame.depth
-    K = frame.K
-    fields = dict(depth=planner_pb2.DepthImage(width=d.shape[1], height=d.shape[0], encoding="float32", data=d.astype("<f4").tobytes()),
-                  intrinsics=planner_pb2.Intrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2]),
-                  camera_pose=frame.camera_pose.ravel().tolist(), method="stg", max_grasps=5, seed=0)
+    d, K, pose = frame.depth, frame.K, frame.camera_pose
+    q = quat_xyzw(pose[:3, :3])
+    fields = dict(depth=planner_pb2.DepthImage(width_px=d.shape[1], height_px=d.shape[0], encoding=planner_pb2.DEPTH_ENCODING_FLOAT32_M,
+                                               data=d.astype("<f4").tobytes()),
+                  intrinsics=planner_pb2.Intrinsics(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2]),
+                  camera_pose=planner_pb2.Pose(position_m=planner_pb2.Vector3(x=pose[0, 3], y=pose[1, 3], z=pose[2, 3]),
+                                               orientation_xyzw=planner_pb2.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])),
+                  method=planner_pb2.METHOD_STG, max_grasps=5, options=planner_pb2.PlanOptions(seed=0))
     fields.update(kw)
     return planner_pb2.PlanRequest(**fields)
 
@@ -112,16 +145,18 @@ def test_grpc_plan_health_and_reflection_agree_with_http(server, frame):
     from scenegrasp_client._proto import planner_pb2_grpc
 
     with grpc.insecure_channel(server["grpc"]) as channel:
-        health = health_pb2_grpc.HealthStub(channel).Check(health_pb2.HealthCheckRequest(service="scenegrasp.v1.GraspPlanner"))
+        health = health_pb2_grpc.HealthStub(channel).Check(health_pb2.HealthCheckRequest(service="scenegrasp.v2.GraspPlanner"))
         assert health.status == health_pb2.HealthCheckResponse.SERVING
         listing = next(reflection_pb2_grpc.ServerReflectionStub(channel).ServerReflectionInfo(
             iter([reflection_pb2.ServerReflectionRequest(list_services="")])))
-        assert "scenegrasp.v1.GraspPlanner" in {s.name for s in listing.list_services_response.service}
+        assert "scenegrasp.v2.GraspPlanner" in {s.name for s in listing.list_services_response.service}
         answer = planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=120)
     http = _post(server, _npy(frame.depth), _body(frame)).json()
     assert len(answer.grasps) == len(http["grasps"]) > 0
     for g, h in zip(answer.grasps, http["grasps"]):
-        assert np.allclose(g.position, h["position"]) and np.isclose(g.quality, h["quality"])
+        p = g.pose.position_m
+        assert np.allclose([p.x, p.y, p.z], h["pose"]["position_m"]) and np.isclose(g.quality, h["quality"])
+        assert np.allclose(g.matrix, np.ravel(h["matrix"])) and g.view.name == h["view"]["name"] and np.isclose(g.width_m, h["width_m"])
     assert "complete" in answer.timings_ms and answer.model["completion"] == "completion"
 
 
@@ -133,12 +168,18 @@ BAD_HTTP = [
     ("negative depth", lambda f: _npy(-f.depth), {}, 422, "depth"),
     ("tiny depth", lambda f: _npy(f.depth[:8, :8]), {}, 422, "depth"),
     ("not an image", lambda f: b"hello", {}, 422, "depth"),
-    ("non-rigid pose", lambda f: _npy(f.depth), {"camera_pose": (np.eye(4) * 2).tolist()}, 422, "request.camera_pose"),
-    ("3x3 pose", lambda f: _npy(f.depth), {"camera_pose": np.eye(3).tolist()}, 422, "request.camera_pose"),
-    ("principal point outside", lambda f: _npy(f.depth), {"intrinsics": {"fx": 570, "fy": 570, "cx": 900, "cy": 240}}, 422,
-     "request.intrinsics.cx"),
-    ("negative focal length", lambda f: _npy(f.depth), {"intrinsics": {"fx": -1, "fy": 570, "cx": 320, "cy": 240}}, 422,
-     "request.intrinsics.fx"),
+    ("non-unit quaternion", lambda f: _npy(f.depth), {"camera_pose": {"position_m": [0, 0, 1], "orientation_xyzw": [0, 0, 0, 2]}},
+     422, "request.camera_pose.orientation_xyzw"),
+    ("pose as a matrix", lambda f: _npy(f.depth), {"camera_pose": np.eye(4).tolist()}, 422, "request.camera_pose"),
+    ("2-vector position", lambda f: _npy(f.depth), {"camera_pose": {"position_m": [0, 0], "orientation_xyzw": [0, 0, 0, 1]}},
+     422, "request.camera_pose.position_m"),
+    ("principal point outside", lambda f: _npy(f.depth), {"intrinsics": {"fx_px": 570, "fy_px": 570, "cx_px": 900, "cy_px": 240}}, 422,
+     "request.intrinsics.cx_px"),
+    ("negative focal length", lambda f: _npy(f.depth), {"intrinsics": {"fx_px": -1, "fy_px": 570, "cx_px": 320, "cy_px": 240}}, 422,
+     "request.intrinsics.fx_px"),
+    ("v1 intrinsics names", lambda f: _npy(f.depth), {"intrinsics": {"fx": 570, "fy": 570, "cx": 320, "cy": 240}}, 422,
+     "request.intrinsics.fx_px"),
+    ("seed past 2^63", lambda f: _npy(f.depth), {"options": {"seed": 2**70}}, 422, "request.options.seed"),
     ("unknown method", lambda f: _npy(f.depth), {"method": "magic"}, 422, "request.method"),
     ("zero grasps", lambda f: _npy(f.depth), {"max_grasps": 0}, 422, "request.max_grasps"),
     ("unknown option", lambda f: _npy(f.depth), {"options": {"colour": "red"}}, 422, "request.options.colour"),
@@ -153,9 +194,9 @@ def test_http_bad_input_names_the_field(server, frame, case, depth, override, st
 
 
 def test_http_bad_json_oversize_and_timeout(server, frame):
-    r = requests.post(f"{server['url']}/v1/plan", files={"depth": ("d.npy", _npy(frame.depth))}, data={"request": "{not json"})
+    r = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", _npy(frame.depth))}, data={"request": "{not json"})
     assert r.status_code == 422 and r.json()["error"]["field"].startswith("request")
-    r = requests.post(f"{server['url']}/v1/plan", files={"depth": ("d.npy", _npy(frame.depth))})
+    r = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", _npy(frame.depth))})
     assert r.status_code == 422  # the request part is missing
     big = b"\x93NUMPY" + bytes(70 * 2**20)
     r = _post(server, big, _body(frame))
@@ -174,10 +215,10 @@ def test_grpc_bad_input_and_deadline(server, frame):
 
     with grpc.insecure_channel(server["grpc"]) as channel:
         stub = planner_pb2_grpc.GraspPlannerStub(channel)
-        cases = [(dict(depth=planner_pb2.DepthImage(width=640, height=480, encoding="float32", data=b"1234")), "depth.data"),
-                 (dict(camera_pose=[1.0] * 16), "camera_pose"), (dict(camera_pose=[1.0] * 3), "camera_pose"),
-                 (dict(method="magic"), "method"),
-                 (dict(depth=planner_pb2.DepthImage(width=2, height=2, encoding="rgb8", data=b"1234")), "depth.encoding")]
+        cases = [(dict(depth=planner_pb2.DepthImage(width_px=640, height_px=480, data=b"1234")), "depth.data"),
+                 (dict(camera_pose=planner_pb2.Pose()), "camera_pose.orientation_xyzw"),
+                 (dict(method=42), "method"), (dict(options=planner_pb2.PlanOptions(sag_network=9)), "options.sag_network"),
+                 (dict(depth=planner_pb2.DepthImage(width_px=2, height_px=2, encoding=7, data=b"1234")), "depth.encoding")]
         for fields, name in cases:
             with pytest.raises(grpc.RpcError) as err:
                 stub.Plan(_grpc_request(frame, **fields), timeout=30)
@@ -194,26 +235,27 @@ def test_concurrent_requests_answer_as_sequential_ones(server, frame):
     sequential = [_post(server, _npy(frame.depth), _body(frame, **c)).json()["grasps"] for c in cases]
     with ThreadPoolExecutor(4) as pool:
         concurrent = list(pool.map(lambda c: _post(server, _npy(frame.depth), _body(frame, **c)).json()["grasps"], cases * 2))
+    assert all(sequential)  # every case has grasps to compare
     for k, answer in enumerate(concurrent):
-        assert [g["position"] for g in answer] == [g["position"] for g in sequential[k % len(cases)]]
+        assert [g["pose"] for g in answer] == [g["pose"] for g in sequential[k % len(cases)]]
 
 
 def test_robot_client_executes_a_planned_grasp_in_the_simulated_world(server, frame):
-    from scenegrasp_client import PlannerClient, execute_first_feasible
-
-    from scenegrasp.objects import load_objects
     from scenegrasp.sim.adapter import SimAdapter
+    from scenegrasp.sim.objects import load_objects
     from scenegrasp.sim.scenes import single_object_scene
+    from scenegrasp_client import PlannerClient, execute_first_feasible
 
     for url in (server["url"], f"grpc://{server['grpc']}"):
         client = PlannerClient(url)
         answer = client.plan(frame.depth, frame.K, frame.camera_pose, method="stg", max_grasps=5)
         client.close()
         assert answer.grasps and answer.timings_ms["total"] > 0
+        assert {"id", "point_count", "centroid_m", "bounds_min_m", "bounds_max_m"} == set(answer.objects[0])
         world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
         result = execute_first_feasible(SimAdapter(world), answer.grasps, min_quality=0.0)
-        assert result.stage in ("done", "close", "lift", "approach")
-        assert result.held == (result.stage == "done")
+        # STG held the foam brick in all 15 of its benchmark trials; a grasp that misses it here is a regression
+        assert (result.held, result.stage) == (True, "done"), result
     # grasps the network rates below MIN_QUALITY are not tried: the hand never leaves home
     adapter = SimAdapter(world)
     home = world.data.qpos.copy()

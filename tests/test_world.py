@@ -1,7 +1,7 @@
 import numpy as np
 
-from scenegrasp.geometry import make_pose
-from scenegrasp.objects import load_ycb
+from scenegrasp.core.geometry import make_pose
+from scenegrasp.sim.objects import load_ycb
 from scenegrasp.sim.scenes import clutter_scene, single_object_scene
 from scenegrasp.sim.trial import run_trial
 from scenegrasp.sim.world import World

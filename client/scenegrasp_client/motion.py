@@ -25,9 +25,8 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-STANDOFF = 0.08  # m behind the grasp along the approach
-LIFT = 0.20  # m
-MAX_OPENING = 0.08  # m, Franka Hand
+from scenegrasp_client.franka import LIFT, MAX_OPENING, STANDOFF
+
 MIN_QUALITY = 0.5  # the grasp network's success probability below which a grasp is not tried (its label threshold)
 
 

@@ -6,7 +6,8 @@
 
 Depth: (H, W) float32 metres (0 or NaN = no reading). K: (3, 3). camera_pose: (4, 4)
 camera-to-world, OpenCV camera frame. Errors from the service raise ``PlannerError`` with the
-field it named.
+field it named. ``objects`` are dicts of the v2 names (id, point_count, centroid_m, bounds_min_m,
+bounds_max_m; vectors as [x, y, z] lists), the same over both transports.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import json
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 
 @dataclass
@@ -46,13 +48,23 @@ class PlannerError(RuntimeError):
         self.status, self.field, self.message = status, field, message
 
 
+def _pose_json(matrix: np.ndarray) -> dict:
+    """(4, 4) rigid transform -> the wire's Pose: position_m and orientation_xyzw."""
+    return {"position_m": matrix[:3, 3].tolist(), "orientation_xyzw": Rotation.from_matrix(matrix[:3, :3]).as_quat().tolist()}
+
+
+def _xyz(v) -> list[float]:
+    return [v.x, v.y, v.z]
+
+
 def _grasps(items) -> list[PlannedGrasp]:
-    return [PlannedGrasp(np.asarray(g["matrix"], float).reshape(4, 4), float(g["width"]), float(g["quality"]),
-                         int(g["object_id"]), str(g["view"]), float(g.get("score", g["quality"]))) for g in items]
+    return [PlannedGrasp(np.asarray(g["matrix"], float).reshape(4, 4), float(g["width_m"]), float(g["quality"]),
+                         int(g["object_id"]), str(g["view"]["name"]), float(g["score"])) for g in items]
 
 
 class PlannerClient:
-    """A client of one service; ``url`` is http://host:port or grpc://host:port."""
+    """A client of one service; ``url`` is http://host:port (POST /v2/plan) or grpc://host:port
+    (scenegrasp.v2.GraspPlanner)."""
 
     def __init__(self, url: str, timeout_s: float = 60.0):
         self.url, self.timeout_s = url.rstrip("/"), timeout_s
@@ -68,22 +80,22 @@ class PlannerClient:
             raise ValueError(f"url {url!r}: use http://HOST:PORT or grpc://HOST:PORT")
 
     def plan(self, depth: np.ndarray, K: np.ndarray, camera_pose: np.ndarray, method: str = "stg",
-             max_grasps: int = 10, seed: int = 0, sag_model: str = "all") -> PlanAnswer:
+             max_grasps: int = 10, seed: int = 0, sag_network: str = "all") -> PlanAnswer:
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         K, camera_pose = np.asarray(K, float), np.asarray(camera_pose, float)
         if self._stub is not None:
-            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_model)
-        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_model)
+            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_network)
+        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_network)
 
-    def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_model) -> PlanAnswer:
+    def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_network) -> PlanAnswer:
         import requests
 
         buf = io.BytesIO()
         np.save(buf, depth)
-        body = {"intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
-                "camera_pose": camera_pose.tolist(), "method": method, "max_grasps": max_grasps,
-                "options": {"seed": seed, "sag_model": sag_model, "timeout_s": self.timeout_s}}
-        r = requests.post(f"{self.url}/v1/plan", files={"depth": ("depth.npy", buf.getvalue(), "application/octet-stream")},
+        body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
+                "camera_pose": _pose_json(camera_pose), "method": method, "max_grasps": max_grasps,
+                "options": {"seed": seed, "sag_network": sag_network, "timeout_s": self.timeout_s}}
+        r = requests.post(f"{self.url}/v2/plan", files={"depth": ("depth.npy", buf.getvalue(), "application/octet-stream")},
                           data={"request": json.dumps(body)}, timeout=self.timeout_s + 5)
         if r.status_code != 200:
             try:
@@ -94,24 +106,29 @@ class PlannerClient:
         a = r.json()
         return PlanAnswer(_grasps(a["grasps"]), a["objects"], a["timings_ms"], a["model"], a.get("request_id", ""))
 
-    def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_model) -> PlanAnswer:
+    def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_network) -> PlanAnswer:
         import grpc
 
-        from scenegrasp_client._proto import planner_pb2
+        from scenegrasp_client._proto import planner_pb2 as pb
 
-        request = planner_pb2.PlanRequest(
-            depth=planner_pb2.DepthImage(width=depth.shape[1], height=depth.shape[0], encoding="float32",
-                                         data=depth.astype("<f4").tobytes()),
-            intrinsics=planner_pb2.Intrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2]),
-            camera_pose=camera_pose.ravel().tolist(), method=method, max_grasps=max_grasps, seed=seed, sag_model=sag_model)
+        pose = _pose_json(camera_pose)
+        x, y, z, w = pose["orientation_xyzw"]
+        request = pb.PlanRequest(
+            depth=pb.DepthImage(width_px=depth.shape[1], height_px=depth.shape[0], encoding=pb.DEPTH_ENCODING_FLOAT32_M,
+                                data=depth.astype("<f4").tobytes()),
+            intrinsics=pb.Intrinsics(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2]),
+            camera_pose=pb.Pose(position_m=pb.Vector3(x=pose["position_m"][0], y=pose["position_m"][1], z=pose["position_m"][2]),
+                                orientation_xyzw=pb.Quaternion(x=x, y=y, z=z, w=w)),
+            method=pb.Method.Value(f"METHOD_{method.upper()}"), max_grasps=max_grasps,
+            options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}")))
         try:
             a = self._stub.Plan(request, timeout=self.timeout_s)
         except grpc.RpcError as exc:
             raise PlannerError(exc.code().name, "", exc.details()) from None
-        grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width, g.quality, g.object_id, g.view, g.score)
+        grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width_m, g.quality, g.object_id, g.view.name, g.score)
                   for g in a.grasps]
-        objects = [{"id": o.id, "points": o.points, "centroid": list(o.centroid), "bounds": [list(o.bounds_min), list(o.bounds_max)]}
-                   for o in a.objects]
+        objects = [{"id": o.id, "point_count": o.point_count, "centroid_m": _xyz(o.centroid_m), "bounds_min_m": _xyz(o.bounds_min_m),
+                    "bounds_max_m": _xyz(o.bounds_max_m)} for o in a.objects]
         return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id)
 
     def close(self) -> None:

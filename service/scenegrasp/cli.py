@@ -21,8 +21,9 @@ def _floats(text: str) -> list[float]:
 def cmd_scene(args) -> int:
     import numpy as np
 
-    from scenegrasp.objects import load_objects
-    from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
     from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
 
     objects = load_objects(args.objects)
@@ -62,7 +63,7 @@ def cmd_bench(args) -> int:
         raise ValueError(f"bench {args.protocol} needs --planner, --objects and --out")
     from scenegrasp.bench import harness, report
     from scenegrasp.bench.planners import make_planner
-    from scenegrasp.objects import load_objects
+    from scenegrasp.sim.objects import load_objects
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -114,7 +115,7 @@ def cmd_speed(args) -> int:
 
 
 def cmd_datagen(args) -> int:
-    from scenegrasp.objects import object_names
+    from scenegrasp.sim.objects import object_names
 
     names = object_names(args.objects)
     if args.limit:
@@ -178,15 +179,13 @@ def cmd_serve(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    import torch
 
     from scenegrasp.api.service import resolve_device
-    from scenegrasp.frame import Frame
-    from scenegrasp.pipeline import GraspPipeline
+    from scenegrasp.core.frame import Frame
+    from scenegrasp.core.pipeline import GraspPipeline
 
     frame = Frame.load(args.frame)
     pipeline = GraspPipeline(resolve_device(args.device), check_reach=not args.no_reach)
-    torch.manual_seed(args.seed)
     result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_model)
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
@@ -294,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-minutes", type=float, default=60.0, help="stop after this much training time")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="service/scenegrasp/weights", help="folder for the weights and model card")
+    p.add_argument("--out", default="service/scenegrasp/core/weights", help="folder for the weights and model card")
     p.add_argument("--report", default=None, help="folder for the loss curve and example PNGs (default: docs/gqcnn or docs/completion)")
     p.set_defaults(func=cmd_train)
 

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegrasp.geometry import invert, transform_points
-from scenegrasp.sim import hand
+from scenegrasp.bench.report import draw_gripper
 
 
 def draw_grasps(path: Path, frame, grasps, title: str) -> None:
@@ -24,13 +23,8 @@ def draw_grasps(path: Path, frame, grasps, title: str) -> None:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     ax.imshow(np.where(frame.depth > 0, frame.depth, np.nan), cmap="viridis")
-    w = hand.MAX_OPENING / 2
-    fingers = np.array([[0, -w, -hand.FINGER_LENGTH], [0, -w, 0], [0, w, 0], [0, w, -hand.FINGER_LENGTH], [0, 0, 0], [0, 0, -0.08]])
     for rank, g in reversed(list(enumerate(grasps[:5]))):
-        cam = transform_points(invert(frame.camera_pose) @ g.pose, fingers)
-        uv = cam[:, :2] / cam[:, 2:3] * np.diag(frame.K)[:2] + frame.K[:2, 2]
-        ax.plot(uv[:4, 0], uv[:4, 1], "r-", lw=3 if rank == 0 else 1, alpha=1 if rank == 0 else 0.6)
-        ax.plot(uv[4:, 0], uv[4:, 1], "w-", lw=1)
+        draw_gripper(ax, frame, g.pose, lw=3 if rank == 0 else 1, alpha=1 if rank == 0 else 0.6)
     ax.set_title(title, fontsize=9)
     ax.axis("off")
     fig.tight_layout()
@@ -39,15 +33,14 @@ def draw_grasps(path: Path, frame, grasps, title: str) -> None:
 
 
 def run_demo(spec: str, angle: float, out: Path, seed: int = 0) -> list[str]:
-    import torch
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.core.pipeline import GraspPipeline
+    from scenegrasp.sim.adapter import SimAdapter
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
     from scenegrasp_client import execute_first_feasible
     from scenegrasp_client.motion import MIN_QUALITY
-
-    from scenegrasp.objects import load_objects
-    from scenegrasp.pipeline import GraspPipeline
-    from scenegrasp.sim.adapter import SimAdapter
-    from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
-    from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
 
     objects = load_objects(spec)
     if not objects:
@@ -63,7 +56,6 @@ def run_demo(spec: str, angle: float, out: Path, seed: int = 0) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     lines = []
     for method in ("baseline", "stg", "sag"):
-        torch.manual_seed(seed)
         result = pipeline.plan(frame, method, max_grasps=10, seed=seed)
         outcome = execute_first_feasible(SimAdapter(scene()), result.grasps) if result.grasps else None
         if outcome is None:

@@ -1,1 +1,1 @@
-"""Generated gRPC stubs of proto/scenegrasp/v1/planner.proto (scripts/gen_proto.sh); do not edit."""
+"""Generated gRPC stubs of proto/scenegrasp/v2/planner.proto (scripts/gen_proto.sh); do not edit."""

@@ -3,9 +3,9 @@
 import grpc
 import warnings
 
-from . import planner_pb2 as scenegrasp_dot_v1_dot_planner__pb2
+from . import planner_pb2 as scenegrasp_dot_v2_dot_planner__pb2
 
-GRPC_GENERATED_VERSION = '1.85.4'
+GRPC_GENERATED_VERSION = '1.86.0'
 GRPC_VERSION = grpc.__version__
 _version_not_supported = False
 
@@ -18,7 +18,7 @@ except ImportError:
 if _version_not_supported:
     raise RuntimeError(
         f'The grpc package installed is at version {GRPC_VERSION},'
-        + ' but the generated code in scenegrasp/v1/planner_pb2_grpc.py depends on'
+        + ' but the generated code in scenegrasp/v2/planner_pb2_grpc.py depends on'
         + f' grpcio>={GRPC_GENERATED_VERSION}.'
         + f' Please upgrade your grpc module to grpcio>={GRPC_GENERATED_VERSION}'
         + f' or downgrade your generated code using grpcio-tools<={GRPC_VERSION}.'
@@ -26,7 +26,8 @@ if _version_not_supported:
 
 
 class GraspPlannerStub:
-    """Missing associated documentation comment in .proto file."""
+    """Plans 6-DoF parallel-jaw grasps for a Franka Hand from one depth image and its camera pose.
+    """
 
     def __init__(self, channel):
         """Constructor.
@@ -35,17 +36,22 @@ class GraspPlannerStub:
             channel: A grpc.Channel.
         """
         self.Plan = channel.unary_unary(
-                '/scenegrasp.v1.GraspPlanner/Plan',
-                request_serializer=scenegrasp_dot_v1_dot_planner__pb2.PlanRequest.SerializeToString,
-                response_deserializer=scenegrasp_dot_v1_dot_planner__pb2.PlanResponse.FromString,
+                '/scenegrasp.v2.GraspPlanner/Plan',
+                request_serializer=scenegrasp_dot_v2_dot_planner__pb2.PlanRequest.SerializeToString,
+                response_deserializer=scenegrasp_dot_v2_dot_planner__pb2.PlanResponse.FromString,
                 _registered_method=True)
 
 
 class GraspPlannerServicer:
-    """Missing associated documentation comment in .proto file."""
+    """Plans 6-DoF parallel-jaw grasps for a Franka Hand from one depth image and its camera pose.
+    """
 
     def Plan(self, request, context):
-        """Missing associated documentation comment in .proto file."""
+        """Ranked grasps on one depth frame, best first. Errors: INVALID_ARGUMENT with a message that
+        names the bad field; UNAVAILABLE while the models load, or when the method's network is not
+        installed; DEADLINE_EXCEEDED once the call's deadline has passed; INTERNAL for a failure of
+        the server (logged with the request id; the server goes on serving).
+        """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
@@ -55,19 +61,20 @@ def add_GraspPlannerServicer_to_server(servicer, server):
     rpc_method_handlers = {
             'Plan': grpc.unary_unary_rpc_method_handler(
                     servicer.Plan,
-                    request_deserializer=scenegrasp_dot_v1_dot_planner__pb2.PlanRequest.FromString,
-                    response_serializer=scenegrasp_dot_v1_dot_planner__pb2.PlanResponse.SerializeToString,
+                    request_deserializer=scenegrasp_dot_v2_dot_planner__pb2.PlanRequest.FromString,
+                    response_serializer=scenegrasp_dot_v2_dot_planner__pb2.PlanResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
-            'scenegrasp.v1.GraspPlanner', rpc_method_handlers)
+            'scenegrasp.v2.GraspPlanner', rpc_method_handlers)
     server.add_generic_rpc_handlers((generic_handler,))
-    server.add_registered_method_handlers('scenegrasp.v1.GraspPlanner', rpc_method_handlers)
+    server.add_registered_method_handlers('scenegrasp.v2.GraspPlanner', rpc_method_handlers)
 
 
  # This class is part of an EXPERIMENTAL API.
 class GraspPlanner:
-    """Missing associated documentation comment in .proto file."""
+    """Plans 6-DoF parallel-jaw grasps for a Franka Hand from one depth image and its camera pose.
+    """
 
     @staticmethod
     def Plan(request,
@@ -83,9 +90,9 @@ class GraspPlanner:
         return grpc.experimental.unary_unary(
             request,
             target,
-            '/scenegrasp.v1.GraspPlanner/Plan',
-            scenegrasp_dot_v1_dot_planner__pb2.PlanRequest.SerializeToString,
-            scenegrasp_dot_v1_dot_planner__pb2.PlanResponse.FromString,
+            '/scenegrasp.v2.GraspPlanner/Plan',
+            scenegrasp_dot_v2_dot_planner__pb2.PlanRequest.SerializeToString,
+            scenegrasp_dot_v2_dot_planner__pb2.PlanResponse.FromString,
             options,
             channel_credentials,
             insecure,

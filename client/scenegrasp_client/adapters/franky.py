@@ -13,13 +13,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from scenegrasp_client.franka import READY_JOINTS
+
 GRASP_FORCE = 20.0  # N
 GRIPPER_SPEED = 0.05  # m/s
 
 
 class FrankyAdapter:
     def __init__(self, robot_ip: str, world_to_base: np.ndarray | None = None, relative_dynamics: float = 0.1,
-                 home_joints=(0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)):
+                 home_joints=READY_JOINTS):
         import franky
 
         self.franky = franky

@@ -1,13 +1,15 @@
-"""The gRPC front door: scenegrasp.v1.GraspPlanner/Plan, the standard health service, reflection.
+"""The gRPC front door: scenegrasp.v2.GraspPlanner/Plan, the standard health service, reflection.
 
 Thin: it turns the protobuf request into the same validated request model as HTTP, queues it on
-the service's worker and waits at most until the call's deadline (DEADLINE_EXCEEDED past it).
-Caller errors are INVALID_ARGUMENT with a message that names the field; UNAVAILABLE while the
-models load or when a method's model is not installed; INTERNAL (logged) for a failure of ours.
+the service's worker and waits at most until the call's deadline. Status codes come from
+api/errors.py: INVALID_ARGUMENT with a message that names the field, UNAVAILABLE while the
+models load or when a method's model is not installed, DEADLINE_EXCEEDED past the deadline,
+INTERNAL (logged) for a failure of ours.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from concurrent import futures
@@ -17,48 +19,75 @@ import numpy as np
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, RequestError, check_depth, parse_request_json
+from scenegrasp.api.errors import outcome_of
+from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, RequestError, TooLarge, check_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
 
-SERVICE_NAME = "scenegrasp.v1.GraspPlanner"
+SERVICE_NAME = "scenegrasp.v2.GraspPlanner"
 log = logging.getLogger("scenegrasp.grpc")
+
+ENCODINGS = {planner_pb2.DEPTH_ENCODING_UNSPECIFIED: "<f4", planner_pb2.DEPTH_ENCODING_FLOAT32_M: "<f4",
+             planner_pb2.DEPTH_ENCODING_UINT16_MM: "<u2"}
+METHODS = {planner_pb2.METHOD_UNSPECIFIED: "stg", planner_pb2.METHOD_BASELINE: "baseline",
+           planner_pb2.METHOD_STG: "stg", planner_pb2.METHOD_SAG: "sag"}
+NETWORKS = {planner_pb2.GRASP_NETWORK_UNSPECIFIED: "all", planner_pb2.GRASP_NETWORK_ALL: "all",
+            planner_pb2.GRASP_NETWORK_TOP: "top"}
+VIEW_KINDS = {"input": planner_pb2.VIEW_KIND_INPUT, "top": planner_pb2.VIEW_KIND_TOP, "side": planner_pb2.VIEW_KIND_SIDE}
+
+
+def _enum(table: dict, value: int, field: str):
+    if value not in table:
+        raise RequestError(field, f"unknown value {value}")
+    return table[value]
 
 
 def _depth(msg: planner_pb2.DepthImage) -> np.ndarray:
-    w, h = int(msg.width), int(msg.height)
-    dtype = {"float32": "<f4", "uint16_mm": "<u2", "": "<f4"}.get(msg.encoding)
-    if dtype is None:
-        raise RequestError("depth.encoding", f"unknown encoding {msg.encoding!r}: use float32 or uint16_mm")
+    w, h = int(msg.width_px), int(msg.height_px)
+    dtype = _enum(ENCODINGS, msg.encoding, "depth.encoding")
     if len(msg.data) > MAX_UPLOAD_BYTES:
-        raise RequestError("depth.data", f"{len(msg.data)} bytes exceed {MAX_UPLOAD_BYTES}")
+        raise TooLarge("depth.data", f"{len(msg.data)} bytes exceed {MAX_UPLOAD_BYTES}")
     if len(msg.data) != w * h * np.dtype(dtype).itemsize:
-        raise RequestError("depth.data", f"{len(msg.data)} bytes do not fit {w}x{h} {msg.encoding or 'float32'} pixels")
+        raise RequestError("depth.data", f"{len(msg.data)} bytes do not fit {w}x{h} pixels of {np.dtype(dtype).itemsize} bytes")
     image = np.frombuffer(msg.data, dtype=dtype).reshape(h, w)
     return check_depth(image.astype(np.float32) / 1000.0 if dtype == "<u2" else image.astype(np.float32))
 
 
-def _request_model(req: planner_pb2.PlanRequest) -> PlanRequestModel:
-    if len(req.camera_pose) != 16:
-        raise RequestError("camera_pose", f"must hold 16 numbers (row-major 4x4), got {len(req.camera_pose)}")
-    import json
+def _vector(v) -> list[float]:
+    return [v.x, v.y, v.z]
 
-    body = {"intrinsics": {"fx": req.intrinsics.fx, "fy": req.intrinsics.fy, "cx": req.intrinsics.cx, "cy": req.intrinsics.cy},
-            "camera_pose": np.asarray(req.camera_pose, float).reshape(4, 4).tolist(),
-            "method": req.method or "stg", "max_grasps": req.max_grasps or 10,
-            "options": {"seed": req.seed, "sag_model": req.sag_model or "all"}}
+
+def _request_model(req: planner_pb2.PlanRequest) -> PlanRequestModel:
+    """The protobuf request as the same validated model as HTTP's; fields named as in the proto."""
+    pose = req.camera_pose
+    body = {"intrinsics": {"fx_px": req.intrinsics.fx_px, "fy_px": req.intrinsics.fy_px,
+                           "cx_px": req.intrinsics.cx_px, "cy_px": req.intrinsics.cy_px},
+            "camera_pose": {"position_m": _vector(pose.position_m),
+                            "orientation_xyzw": [pose.orientation_xyzw.x, pose.orientation_xyzw.y,
+                                                 pose.orientation_xyzw.z, pose.orientation_xyzw.w]},
+            "method": _enum(METHODS, req.method, "method"), "max_grasps": req.max_grasps or 10,
+            "options": {"seed": req.options.seed, "sag_network": _enum(NETWORKS, req.options.sag_network, "options.sag_network")}}
     try:
         return parse_request_json(json.dumps(body))
     except RequestError as exc:
-        raise RequestError(exc.field.removeprefix("request.").removeprefix("options."), exc.message) from None
+        raise RequestError(exc.field.removeprefix("request."), exc.message) from None
 
 
 def _response(answer: dict) -> planner_pb2.PlanResponse:
-    grasps = [planner_pb2.Grasp(position=g["position"], quaternion_xyzw=g["quaternion_xyzw"],
-                                matrix=np.asarray(g["matrix"]).ravel().tolist(), width=g["width"], quality=g["quality"], score=g["score"],
-                                object_id=g["object_id"], view=g["view"]) for g in answer["grasps"]]
-    objects = [planner_pb2.ObjectFound(id=o["id"], points=o["points"], centroid=o["centroid"],
-                                       bounds_min=o["bounds"][0], bounds_max=o["bounds"][1]) for o in answer["objects"]]
+    def vector(v):
+        return planner_pb2.Vector3(x=v[0], y=v[1], z=v[2])
+
+    grasps = []
+    for g in answer["grasps"]:
+        q = g["pose"]["orientation_xyzw"]
+        pose = planner_pb2.Pose(position_m=vector(g["pose"]["position_m"]),
+                                orientation_xyzw=planner_pb2.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
+        grasps.append(planner_pb2.Grasp(pose=pose, matrix=np.asarray(g["matrix"]).ravel().tolist(), width_m=g["width_m"],
+                                        quality=g["quality"], score=g["score"], object_id=g["object_id"],
+                                        view=planner_pb2.View(kind=VIEW_KINDS.get(g["view"]["kind"], 0), name=g["view"]["name"])))
+    objects = [planner_pb2.ObjectFound(id=o["id"], point_count=o["point_count"], centroid_m=vector(o["centroid_m"]),
+                                       bounds_min_m=vector(o["bounds_min_m"]), bounds_max_m=vector(o["bounds_max_m"]))
+               for o in answer["objects"]]
     return planner_pb2.PlanResponse(grasps=grasps, objects=objects, timings_ms=answer["timings_ms"],
                                     model=answer["model"], request_id=answer["request_id"])
 
@@ -69,28 +98,18 @@ class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
 
     def Plan(self, request, context):
         t0 = time.perf_counter()
-        method = request.method or "stg"
+        method, request_id = METHODS.get(request.method, "unknown"), ""
         try:
             model = _request_model(request)
             request_id, future = self.service.submit(_depth(request.depth), model, "grpc")
-            remaining = context.time_remaining()
-            answer = future.result(timeout=remaining)
-        except RequestError as exc:
-            self.service.observe("grpc", method, "invalid", time.perf_counter() - t0)
-            context.abort(grpc.StatusCode.INVALID_ARGUMENT, str(exc))
-        except RuntimeError as exc:
-            self.service.observe("grpc", method, "unavailable", time.perf_counter() - t0)
-            context.abort(grpc.StatusCode.UNAVAILABLE, str(exc))
-        except futures.TimeoutError:
-            self.service.observe("grpc", method, "timeout", time.perf_counter() - t0)
-            context.abort(grpc.StatusCode.DEADLINE_EXCEEDED, "the plan took longer than the call's deadline")
-        except FileNotFoundError as exc:  # a model this method needs is not installed
-            self.service.observe("grpc", method, "unavailable", time.perf_counter() - t0)
-            context.abort(grpc.StatusCode.UNAVAILABLE, str(exc))
-        except Exception as exc:  # a bug of ours: say so, log it, keep serving
-            log.exception("plan failed")
-            self.service.observe("grpc", method, "error", time.perf_counter() - t0)
-            context.abort(grpc.StatusCode.INTERNAL, f"internal error ({type(exc).__name__})")
+            answer = future.result(timeout=context.time_remaining())
+        except Exception as exc:
+            outcome = outcome_of(exc, request_id)
+            if outcome.logged:
+                log.exception("plan failed", extra={"fields": {"request_id": request_id}})
+            self.service.observe("grpc", method, outcome.label, time.perf_counter() - t0)
+            message = f"{outcome.field}: {outcome.message}" if outcome.field and outcome.label == "invalid" else outcome.message
+            context.abort(getattr(grpc.StatusCode, outcome.grpc_code), message)
         self.service.observe("grpc", method, "ok", time.perf_counter() - t0)
         return _response(answer)
 

@@ -1,11 +1,12 @@
-"""The HTTP front door (FastAPI): POST /v1/plan, /healthz, /readyz, /metrics, /docs.
+"""The HTTP front door (FastAPI): POST /v2/plan (and the deprecated /v1/plan), /healthz,
+/readyz, /metrics, /docs.
 
 Thin: it decodes and validates the multipart parts (api/schemas.py), hands the plan to the
-service's worker and awaits it without blocking the event loop. Caller errors are 4xx with
-``{"error": {"field", "message"}, "request_id"}``: 413 for an oversize upload, 422 for anything
-else wrong in the request, 503 while the models load (or when a method's model is not
-installed), 504 past the request's timeout; a failure of ours is a logged 500 and the server
-goes on serving.
+service's worker and awaits it without blocking the event loop. Errors are
+``{"error": {"field", "message"}, "request_id"}`` with the status of api/errors.py: 413 for an
+oversize upload, 422 for anything else wrong in the request, 503 while the models load (or when
+a method's model is not installed), 504 past the request's timeout; a failure of ours is a
+logged 500 and the server goes on serving.
 """
 
 from __future__ import annotations
@@ -19,8 +20,10 @@ from fastapi import FastAPI, File, Form, Request, UploadFile
 from fastapi.responses import JSONResponse, PlainTextResponse
 from prometheus_client import generate_latest
 
-from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, RequestError, decode_depth, parse_request_json
+from scenegrasp.api.errors import outcome_of
+from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, decode_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
+from scenegrasp.api.v1 import answer_to_v1, request_from_v1
 
 log = logging.getLogger("scenegrasp.http")
 
@@ -54,36 +57,37 @@ def create_app(service: PlannerService) -> FastAPI:
     async def metrics():
         return PlainTextResponse(generate_latest(service.registry), media_type="text/plain; version=0.0.4")
 
-    @app.post("/v1/plan")
-    async def plan(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
-                   request: str = Form(..., description="JSON: intrinsics, camera_pose, method, max_grasps, options")):
+    async def run_plan(http_request: Request, depth: UploadFile, request: str, read_request, write_answer) -> JSONResponse:
+        """One plan request through ``read_request`` (the JSON part -> PlanRequestModel) and
+        ``write_answer`` (the answer dict -> the JSON sent), its failures through errors.outcome_of."""
         request_id = http_request.headers.get("x-request-id") or uuid.uuid4().hex[:16]
         t0 = time.perf_counter()
         method = "unknown"
         try:
-            model = parse_request_json(request)
+            model = read_request(request)
             method = model.method
-            data = await depth.read(MAX_UPLOAD_BYTES + 1)
-            image = decode_depth(data)
+            image = decode_depth(await depth.read(MAX_UPLOAD_BYTES + 1))
             request_id, future = service.submit(image, model, "http", request_id)
             answer = await asyncio.wait_for(asyncio.wrap_future(future), timeout=model.options.timeout_s)
-        except RequestError as exc:
-            service.observe("http", method, "invalid", time.perf_counter() - t0)
-            return _error(413 if "exceeds" in exc.message else 422, exc.field, exc.message, request_id)
-        except RuntimeError as exc:
-            service.observe("http", method, "unavailable", time.perf_counter() - t0)
-            return _error(503, "", str(exc), request_id)
-        except asyncio.TimeoutError:
-            service.observe("http", method, "timeout", time.perf_counter() - t0)
-            return _error(504, "request.options.timeout_s", "the plan took longer than the request's timeout", request_id)
-        except FileNotFoundError as exc:  # a model this method needs is not installed
-            service.observe("http", method, "unavailable", time.perf_counter() - t0)
-            return _error(503, "request.method", str(exc), request_id)
-        except Exception as exc:  # a bug of ours: say so, log it, keep serving
-            log.exception("plan failed", extra={"fields": {"request_id": request_id}})
-            service.observe("http", method, "error", time.perf_counter() - t0)
-            return _error(500, "", f"internal error ({type(exc).__name__}); request id {request_id}", request_id)
+        except Exception as exc:
+            outcome = outcome_of(exc, request_id)
+            if outcome.logged:
+                log.exception("plan failed", extra={"fields": {"request_id": request_id}})
+            service.observe("http", method, outcome.label, time.perf_counter() - t0)
+            return _error(outcome.http_status, outcome.field, outcome.message, request_id)
         service.observe("http", method, "ok", time.perf_counter() - t0)
-        return JSONResponse(answer, headers={"x-request-id": request_id})
+        return JSONResponse(write_answer(answer), headers={"x-request-id": request_id})
+
+    @app.post("/v2/plan")
+    async def plan(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
+                   request: str = Form(..., description="JSON of PlanRequestModel: intrinsics, camera_pose, method, max_grasps, options")):
+        """Ranked 6-DoF grasps on one depth frame (the v2 contract; proto/scenegrasp/v2/planner.proto has the same names)."""
+        return await run_plan(http_request, depth, request, parse_request_json, lambda answer: answer)
+
+    @app.post("/v1/plan", deprecated=True)
+    async def plan_v1(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
+                      request: str = Form(..., description="JSON of the v1 request (api/v1.py)")):
+        """The v1 contract, kept readable: the v1 request in, the v1 names out."""
+        return await run_plan(http_request, depth, request, request_from_v1, answer_to_v1)
 
     return app

@@ -4,8 +4,9 @@ Every check raises ``RequestError(field, message)``; both front doors turn it in
 INVALID_ARGUMENT whose message names the field. What is checked: the depth's container (.npy or
 16-bit PNG), dtype (float32 metres, or uint16 millimetres), shape (2-D, MIN_SIDE..MAX_SIDE px),
 values (finite where given, not negative, at least one reading), the intrinsics (finite,
-positive focal lengths, principal point inside the image), the camera pose (4x4, finite, a
-rigid transform), the method, max_grasps and the options (unknown options are refused).
+positive focal lengths, principal point inside the image), the camera pose (finite, a unit
+quaternion), the method, max_grasps and the options (unknown fields are refused). The v1
+request of POST /v1/plan is read by api/v1.py into the same model.
 """
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from scipy.spatial.transform import Rotation
 
-from scenegrasp.frame import Frame
-from scenegrasp.geometry import is_rigid
+from scenegrasp.core.frame import Frame
+from scenegrasp.core.geometry import make_pose, quat_xyzw
 
 MAX_UPLOAD_BYTES = 64 * 1024 * 1024
 MIN_SIDE, MAX_SIDE = 32, 4096
+QUATERNION_NORM_TOLERANCE = 1e-3
 
 
 class RequestError(ValueError):
@@ -29,46 +32,70 @@ class RequestError(ValueError):
         self.field, self.message = field, message
 
 
+class TooLarge(RequestError):
+    """An upload over MAX_UPLOAD_BYTES."""
+
+
 class IntrinsicsModel(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    fx: float = Field(gt=0, allow_inf_nan=False)
-    fy: float = Field(gt=0, allow_inf_nan=False)
-    cx: float = Field(allow_inf_nan=False)
-    cy: float = Field(allow_inf_nan=False)
+    fx_px: float = Field(gt=0, allow_inf_nan=False, description="focal length along x, pixels")
+    fy_px: float = Field(gt=0, allow_inf_nan=False, description="focal length along y, pixels")
+    cx_px: float = Field(allow_inf_nan=False, description="principal point x, pixels; inside the image")
+    cy_px: float = Field(allow_inf_nan=False, description="principal point y, pixels; inside the image")
+
+
+class PoseModel(BaseModel):
+    """A rigid transform from a frame to the world: position plus unit quaternion [x, y, z, w]."""
+
+    model_config = ConfigDict(extra="forbid")
+    position_m: list[float] = Field(min_length=3, max_length=3, description="the frame's origin in the world, m")
+    orientation_xyzw: list[float] = Field(min_length=4, max_length=4, description="unit quaternion [x, y, z, w] (1e-3 tolerance)")
+
+    @field_validator("position_m", "orientation_xyzw")
+    @classmethod
+    def _finite(cls, value: list[float]) -> list[float]:
+        if not np.all(np.isfinite(value)):
+            raise ValueError("must hold finite numbers")
+        return value
+
+    @field_validator("orientation_xyzw")
+    @classmethod
+    def _unit(cls, value: list[float]) -> list[float]:
+        if abs(float(np.linalg.norm(value)) - 1.0) > QUATERNION_NORM_TOLERANCE:
+            raise ValueError(f"must be a unit quaternion (norm {np.linalg.norm(value):.4g})")
+        return value
+
+    def matrix(self) -> np.ndarray:
+        """(4, 4) the transform as a matrix."""
+        return make_pose(Rotation.from_quat(self.orientation_xyzw).as_matrix(), self.position_m)
+
+    @classmethod
+    def of(cls, matrix: np.ndarray) -> "PoseModel":
+        return cls(position_m=np.asarray(matrix)[:3, 3].tolist(), orientation_xyzw=quat_xyzw(np.asarray(matrix)[:3, :3]).tolist())
 
 
 class OptionsModel(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    seed: int = Field(0, ge=0, description="seeds the views' noise and the Monte-Carlo dropout: same request, same answer")
-    sag_model: Literal["all", "top"] = Field("all", description="the grasp network SAG uses")
-    timeout_s: float = Field(60.0, gt=0, le=600, description="answer 504 / DEADLINE_EXCEEDED after this long")
+    seed: int = Field(0, ge=0, lt=2**63, description="seeds the views' noise and the Monte-Carlo dropout: same request, same answer")
+    sag_network: Literal["all", "top"] = Field("all", description="the grasp network SAG uses: hemisphere-trained (all) or top-trained")
+    timeout_s: float = Field(60.0, gt=0, le=600, description="answer 504 after this long")
 
 
 class PlanRequestModel(BaseModel):
+    """The ``request`` part of POST /v2/plan; the same names as proto/scenegrasp/v2/planner.proto."""
+
     model_config = ConfigDict(extra="forbid")
     intrinsics: IntrinsicsModel
-    camera_pose: list[list[float]] = Field(description="4x4 camera-to-world, OpenCV camera frame")
+    camera_pose: PoseModel = Field(description="camera (OpenCV frame) to world")
     method: Literal["baseline", "stg", "sag"] = "stg"
     max_grasps: int = Field(10, ge=1, le=100)
     options: OptionsModel = OptionsModel()
 
-    @field_validator("camera_pose")
-    @classmethod
-    def _rigid(cls, value: list[list[float]]) -> list[list[float]]:
-        pose = np.asarray(value, dtype=float) if all(len(r) == 4 for r in value) else np.zeros(0)
-        if pose.shape != (4, 4):
-            raise ValueError("must be a 4x4 matrix (a list of 4 rows of 4 numbers)")
-        if not np.all(np.isfinite(pose)):
-            raise ValueError("must hold finite numbers")
-        if not is_rigid(pose):
-            raise ValueError("is not a rigid transform (orthonormal rotation, last row 0 0 0 1)")
-        return value
 
-
-def parse_request_json(text: str | bytes) -> PlanRequestModel:
-    """The ``request`` part: JSON -> PlanRequestModel, or RequestError naming the first bad field."""
+def parse_request_json(text: str | bytes, model: type[BaseModel] = PlanRequestModel) -> BaseModel:
+    """The ``request`` part: JSON -> ``model``, or RequestError naming the first bad field."""
     try:
-        return PlanRequestModel.model_validate_json(text)
+        return model.model_validate_json(text)
     except ValidationError as exc:
         err = exc.errors()[0]
         field = ".".join(["request", *[str(p) for p in err["loc"]]]) if err["loc"] else "request"
@@ -78,7 +105,7 @@ def parse_request_json(text: str | bytes) -> PlanRequestModel:
 def decode_depth(data: bytes) -> np.ndarray:
     """A .npy float32 (metres) or 16-bit PNG (millimetres) depth file -> (H, W) float32 metres."""
     if len(data) > MAX_UPLOAD_BYTES:
-        raise RequestError("depth", f"upload of {len(data)} bytes exceeds {MAX_UPLOAD_BYTES}")
+        raise TooLarge("depth", f"upload of {len(data)} bytes exceeds {MAX_UPLOAD_BYTES}")
     if data[:6] == b"\x93NUMPY":
         try:
             depth = np.load(io.BytesIO(data), allow_pickle=False)
@@ -121,9 +148,9 @@ def make_frame(depth: np.ndarray, request: PlanRequestModel) -> Frame:
     """The pipeline's Frame, after the checks that need both parts (intrinsics against the image)."""
     h, w = depth.shape
     intr = request.intrinsics
-    if not 0 <= intr.cx <= w:
-        raise RequestError("request.intrinsics.cx", f"{intr.cx} is outside the image width {w}")
-    if not 0 <= intr.cy <= h:
-        raise RequestError("request.intrinsics.cy", f"{intr.cy} is outside the image height {h}")
-    K = np.array([[intr.fx, 0, intr.cx], [0, intr.fy, intr.cy], [0, 0, 1.0]])
-    return Frame(depth=depth, K=K, camera_pose=np.asarray(request.camera_pose, float))
+    if not 0 <= intr.cx_px <= w:
+        raise RequestError("request.intrinsics.cx_px", f"{intr.cx_px} is outside the image width {w}")
+    if not 0 <= intr.cy_px <= h:
+        raise RequestError("request.intrinsics.cy_px", f"{intr.cy_px} is outside the image height {h}")
+    K = np.array([[intr.fx_px, 0, intr.cx_px], [0, intr.fy_px, intr.cy_px], [0, 0, 1.0]])
+    return Frame(depth=depth, K=K, camera_pose=request.camera_pose.matrix())

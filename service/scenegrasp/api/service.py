@@ -20,6 +20,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
+from scenegrasp.api.errors import NotReady
 from scenegrasp.api.schemas import PlanRequestModel, RequestError, make_frame
 
 log = logging.getLogger("scenegrasp.service")
@@ -61,7 +62,7 @@ class PlannerService:
 
     def _load(self, kwargs: dict) -> None:
         try:
-            from scenegrasp.pipeline import GraspPipeline
+            from scenegrasp.core.pipeline import GraspPipeline
 
             t0 = time.perf_counter()
             self.pipeline = GraspPipeline(self.device, **kwargs)
@@ -78,18 +79,16 @@ class PlannerService:
         request_id = request_id or uuid.uuid4().hex[:16]
         frame = make_frame(depth, request)
         if not self.ready.is_set():
-            raise RuntimeError(f"not ready: {self.load_error or 'models are loading'}")
+            raise NotReady(f"not ready: {self.load_error or 'models are loading'}")
         self.queue.inc()
         return request_id, self._worker.submit(self._plan, frame, request, transport, request_id)
 
     def _plan(self, frame, request: PlanRequestModel, transport: str, request_id: str) -> dict:
-        import torch
 
         t0 = time.perf_counter()
         try:
-            torch.manual_seed(request.options.seed)
             result = self.pipeline.plan(frame, request.method, request.max_grasps, request.options.seed,
-                                        request.options.sag_model)
+                                        request.options.sag_network)
         finally:
             self.queue.dec()
         seconds = time.perf_counter() - t0
@@ -114,14 +113,15 @@ def warmup_frame():
     """A Kinect-like frame of a 5 cm box on the table seen at 45 deg (ray cast; no MuJoCo needed)."""
     import trimesh
 
-    from scenegrasp.frame import Frame
-    from scenegrasp.grasping.analytic import SceneGeometry
-    from scenegrasp.sim.camera import KINECT, raycast_depth, real_camera_pose
+    from scenegrasp.core.camera import KINECT, raycast_depth
+    from scenegrasp.core.frame import Frame
+    from scenegrasp.core.geometry import camera_on_sphere
+    from scenegrasp.core.grasping.analytic import SceneGeometry
 
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
     box.apply_translation([0, 0, 0.025])
     scene = SceneGeometry([box], cast_table=True)
-    pose = real_camera_pose(45)
+    pose = camera_on_sphere(np.array([0.0, 0.0, 0.05]), 0.95, np.deg2rad(45.0), 0.0)
     depth, _ = raycast_depth(scene.raycaster, pose, KINECT)
     return Frame(depth=depth, K=KINECT.K, camera_pose=pose)
 

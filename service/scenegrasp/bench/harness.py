@@ -20,9 +20,10 @@ import numpy as np
 from tqdm import tqdm
 
 from scenegrasp.bench.planners import Planner
-from scenegrasp.grasping.grasp import Grasp
-from scenegrasp.objects import ObjectModel
-from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+from scenegrasp.core.camera import KINECT
+from scenegrasp.core.grasping.grasp import Grasp
+from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+from scenegrasp.sim.objects import ObjectModel
 from scenegrasp.sim.scenes import PAPER_YAWS_DEG, capture, clutter_scene, place_single
 from scenegrasp.sim.trial import run_trial
 from scenegrasp.sim.world import World

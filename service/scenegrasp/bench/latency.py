@@ -17,8 +17,9 @@ import numpy as np
 
 
 def _frames() -> dict:
-    from scenegrasp.objects import load_objects
-    from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
     from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
 
     out = {}

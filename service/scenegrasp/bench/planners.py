@@ -22,13 +22,13 @@ from typing import Protocol
 
 import numpy as np
 
-from scenegrasp.frame import Frame
-from scenegrasp.grasping.analytic import plan_on_meshes
-from scenegrasp.grasping.grasp import Grasp, top_down_pose
-from scenegrasp.grasping.ranking import COM_WEIGHT, centres_of_mass
-from scenegrasp.objects import ObjectModel, load_by_name
-from scenegrasp.perception import object_points, segment
-from scenegrasp.sim import hand
+from scenegrasp.core import hand
+from scenegrasp.core.frame import Frame
+from scenegrasp.core.grasping.analytic import plan_on_meshes
+from scenegrasp.core.grasping.grasp import Grasp, top_down_pose
+from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass
+from scenegrasp.core.perception import object_points, segment
+from scenegrasp.sim.objects import ObjectModel, load_by_name
 
 
 class Planner(Protocol):
@@ -96,15 +96,12 @@ class PipelinePlanner:
     drops grasps the Panda cannot reach (the paper executes the first kinematically feasible grasp)."""
 
     def __init__(self, name: str, method: str, sag_model: str = "all", seed: int = 0):
-        from scenegrasp.pipeline import GraspPipeline
+        from scenegrasp.core.pipeline import GraspPipeline
 
         self.name, self.method, self.sag_model, self.seed = name, method, sag_model, seed
         self.pipeline = GraspPipeline("cpu")
 
     def plan(self, frame: Frame) -> list[Grasp]:
-        import torch
-
-        torch.manual_seed(self.seed)
         return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_model=self.sag_model).grasps
 
 

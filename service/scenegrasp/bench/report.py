@@ -17,9 +17,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import wilcoxon  # noqa: E402
 
-from scenegrasp.geometry import invert, transform_points  # noqa: E402
-from scenegrasp.objects import object_names  # noqa: E402
-from scenegrasp.sim import hand  # noqa: E402
+from scenegrasp.core import hand  # noqa: E402
+from scenegrasp.core.geometry import invert, transform_points  # noqa: E402
+from scenegrasp.sim.objects import object_names  # noqa: E402
 
 PAPER_SINGLE = {"FC-GQ-CNN (paper)": {90: 69.23, 45: 40.00, 30: 49.23, "mean": 46.85},
                 "STG (paper)": {90: 69.23, 45: 66.15, 30: 67.69, "mean": 67.13},
@@ -210,21 +210,25 @@ def _bar_chart(path: Path, rates: dict[str, dict[str, float]], title: str) -> No
     plt.close(fig)
 
 
+def draw_gripper(ax, frame, pose: np.ndarray, lw: float = 2, alpha: float = 1.0) -> None:
+    """The open Franka Hand at TCP ``pose`` (4, 4) drawn on ``frame``'s image in ``ax``: its
+    fingers (red, tips to palm) and the approach path back to the pre-grasp pose (white)."""
+    w = hand.MAX_OPENING / 2
+    tcp = np.array([[0, -w, -hand.FINGER_LENGTH], [0, -w, 0], [0, w, 0], [0, w, -hand.FINGER_LENGTH],
+                    [0, 0, 0], [0, 0, -hand.STANDOFF]])
+    cam = transform_points(invert(frame.camera_pose) @ pose, tcp)
+    uv = cam[:, :2] / cam[:, 2:3] * np.diag(frame.K)[:2] + frame.K[:2, 2]
+    ax.plot(uv[:4, 0], uv[:4, 1], "r-", lw=lw, alpha=alpha)
+    ax.plot(uv[4:, 0], uv[4:, 1], "w-", lw=min(lw, 1.5))
+
+
 def draw_view(path: Path, frame, grasp, title: str) -> None:
     """The frame's depth with the grasp's fingers (red) and approach (white) drawn on it."""
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     depth = np.where(frame.depth > 0, frame.depth, np.nan)
     ax.imshow(depth, cmap="viridis")
     if grasp is not None:
-        pose = np.array(grasp["matrix"]) if isinstance(grasp, dict) else grasp.pose
-        to_cam = invert(frame.camera_pose)
-        w = hand.MAX_OPENING / 2
-        tcp = np.array([[0, -w, 0], [0, w, 0], [0, -w, -hand.FINGER_LENGTH], [0, w, -hand.FINGER_LENGTH],
-                        [0, 0, 0], [0, 0, -0.08]])
-        cam = transform_points(to_cam @ pose, tcp)
-        uv = cam[:, :2] / cam[:, 2:3] * np.diag(frame.K)[:2] + frame.K[:2, 2]
-        ax.plot(uv[[2, 0, 1, 3], 0], uv[[2, 0, 1, 3], 1], "r-", lw=2)
-        ax.plot(uv[[4, 5], 0], uv[[4, 5], 1], "w-", lw=1.5)
+        draw_gripper(ax, frame, np.array(grasp["matrix"]) if isinstance(grasp, dict) else grasp.pose)
     ax.set_title(title, fontsize=9)
     ax.axis("off")
     fig.tight_layout()

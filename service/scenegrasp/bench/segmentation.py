@@ -20,9 +20,10 @@ import numpy as np
 import open3d as o3d
 from tqdm import tqdm
 
-from scenegrasp.objects import load_any, object_names
-from scenegrasp.perception import MIN_REGION_POINTS, _merge_nested, object_points, segment
-from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+from scenegrasp.core.camera import KINECT
+from scenegrasp.core.perception import MIN_REGION_POINTS, _merge_nested, object_points, segment
+from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+from scenegrasp.sim.objects import load_any, object_names
 from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
 
 PURITY, COVERAGE, MERGED_PURITY = 0.9, 0.7, 0.7

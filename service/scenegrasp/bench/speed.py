@@ -11,9 +11,10 @@ import numpy as np
 import open3d as o3d
 
 from scenegrasp.bench.planners import OraclePlanner
-from scenegrasp.grasping.analytic import plan_on_meshes
-from scenegrasp.objects import load_objects
-from scenegrasp.sim.camera import KINECT, DepthRenderer, real_camera_pose
+from scenegrasp.core.camera import KINECT
+from scenegrasp.core.grasping.analytic import plan_on_meshes
+from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+from scenegrasp.sim.objects import load_objects
 from scenegrasp.sim.scenes import capture, single_object_scene
 from scenegrasp.sim.sensor import kinect_depth
 from scenegrasp.sim.trial import run_trial
@@ -90,8 +91,8 @@ def run_speed(spec: str, repeats: int) -> dict:
 def run_policy_speed(model: str, spec: str, scenes: int, repeats: int) -> dict:
     """Median ms of the grasp policy on 640x480 Kinect frames of clutter scenes of ``spec``
     (camera at 45 deg): segmentation, then the policy split into resampling, network and selection."""
-    from scenegrasp.grasping.policy import GraspPolicy
-    from scenegrasp.perception import object_points, segment
+    from scenegrasp.core.grasping.policy import GraspPolicy
+    from scenegrasp.core.perception import object_points, segment
     from scenegrasp.sim.scenes import clutter_scene
 
     policy = GraspPolicy(model)
@@ -126,7 +127,7 @@ def run_policy_speed(model: str, spec: str, scenes: int, repeats: int) -> dict:
 def run_completion_speed(model: str, spec: str, repeats: int, samples: int = 10) -> dict:
     """Median ms to complete and mesh one object with ``samples`` MC samples, over the objects of
     ``spec`` seen by the real camera from random hemisphere views; split by stage."""
-    from scenegrasp.completion.complete import ShapeCompleter
+    from scenegrasp.core.completion.complete import ShapeCompleter
     from scenegrasp.training.completion_data import random_view
 
     completer = ShapeCompleter(model, samples=samples)

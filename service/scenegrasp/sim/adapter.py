@@ -12,8 +12,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from scenegrasp.geometry import invert
-from scenegrasp.sim import hand
+from scenegrasp.core import hand
+from scenegrasp.core.geometry import invert
 from scenegrasp.sim.trial import MOVE_SPEED, Motion, held_object
 from scenegrasp.sim.world import HAND_JOINTS, World
 

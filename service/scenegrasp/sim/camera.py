@@ -1,52 +1,21 @@
-"""Cameras and depth rendering.
+"""The simulated world's camera: where the "real" camera stands, and MuJoCo depth rendering.
 
-Two renderers, each used where it is the faster (measured on this machine's two CPU cores,
-640x480, camera at 45 deg, medians over the 13 dev objects, `scenegrasp speed`):
-- ``DepthRenderer``: MuJoCo's renderer (headless: MUJOCO_GL=egl, or osmesa) through the world's
-  one "virtual" camera, re-posed and re-focused per frame, so any pose and any pinhole
-  intrinsics work: 19.9 ms for depth plus the mask (two render passes), on a world whose
-  objects move between frames (trials, clutter clearing).
-- ``raycast_depth``: open3d ray casting, 7.3 ms for depth plus geometry ids in one pass, but
-  its scene must be rebuilt whenever an object moves (about 18 ms per 16k-triangle YCB mesh),
-  so it serves static scenes seen from many cameras: the grasp network's training views and the
-  pipeline's views of an estimated scene.
+``DepthRenderer`` renders through MuJoCo (headless: MUJOCO_GL=egl, or osmesa) via the world's
+one "virtual" camera, re-posed and re-focused per frame, so any pose and any pinhole intrinsics
+work: 19.9 ms for depth plus the mask (two render passes) at 640x480 on this machine's two CPU
+cores, on a world whose objects move between frames (trials, clutter clearing). Static scenes
+seen from many cameras are ray cast instead (``scenegrasp.core.camera.raycast_depth``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mujoco
 import numpy as np
 
-from scenegrasp.geometry import CV_TO_GL, camera_on_sphere, quat_xyzw, quat_xyzw_to_wxyz
+from scenegrasp.core.camera import Intrinsics
+from scenegrasp.core.geometry import CV_TO_GL, camera_on_sphere, quat_xyzw, quat_xyzw_to_wxyz
 
-# Kinect 360 depth camera (IR), 640x480; focal length from the OpenNI defaults (570.3 px).
-KINECT_K = (570.3, 570.3, 319.5, 239.5, 640, 480)
 REAL_CAMERA_DISTANCE = 0.95  # m, from the workspace centre: beyond the Kinect's 0.8 m minimum range
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics in pixels."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-    @property
-    def K(self) -> np.ndarray:
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
-
-    @classmethod
-    def from_K(cls, K: np.ndarray, width: int, height: int) -> "Intrinsics":
-        return cls(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), int(width), int(height))
-
-
-KINECT = Intrinsics(*KINECT_K)
 
 
 def real_camera_pose(angle_deg: float, target=(0.0, 0.0, 0.05), distance: float = REAL_CAMERA_DISTANCE,
@@ -120,42 +89,3 @@ class DepthRenderer:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def backproject(depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    """(H, W) depth in metres -> (H, W, 3) points in the camera frame (zeros where no reading)."""
-    v, u = np.indices(depth.shape, dtype=np.float32)
-    z = np.nan_to_num(depth, nan=0.0)
-    return np.stack([(u - intr.cx) * z / intr.fx, (v - intr.cy) * z / intr.fy, z], axis=-1)
-
-
-def pixel_rays(pose: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    """(H * W, 6) world-frame rays (origin, direction) of every pixel, row-major; each direction
-    has unit length along the optical axis, so a ray's hit distance is the pixel's depth."""
-    v, u = np.indices((intr.height, intr.width), dtype=np.float64)
-    dirs = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
-    dirs = dirs @ pose[:3, :3].T
-    return np.hstack([np.broadcast_to(pose[:3, 3], dirs.shape), dirs]).astype(np.float32)
-
-
-def raycast_depth(raycaster, pose: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Depth (H, W) float32 m (0 = nothing) and geometry ids (H, W) int64 (-1 = nothing) seen
-    through ``intr`` from ``pose`` in an open3d ``t.geometry.RaycastingScene``."""
-    import open3d as o3d
-
-    ans = raycaster.cast_rays(o3d.core.Tensor(pixel_rays(pose, intr)))
-    t = ans["t_hit"].numpy().reshape(intr.height, intr.width)
-    ids = ans["geometry_ids"].numpy().astype(np.int64).reshape(intr.height, intr.width)
-    hit = np.isfinite(t)
-    return np.where(hit, t, 0.0).astype(np.float32), np.where(hit, ids, -1)
-
-
-def table_triangles(half: float = 1.0):
-    """The table top z = 0 as a square of side 2 ``half`` m, an open3d tensor TriangleMesh for ray casting."""
-    import open3d as o3d
-
-    mesh = o3d.t.geometry.TriangleMesh()
-    mesh.vertex.positions = o3d.core.Tensor(np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0],
-                                                      [-half, half, 0]], np.float32))
-    mesh.triangle.indices = o3d.core.Tensor(np.array([[0, 1, 2], [0, 2, 3]], np.int32))
-    return mesh

@@ -7,10 +7,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.frame import Frame
-from scenegrasp.geometry import make_pose, rotation_z
-from scenegrasp.objects import ObjectModel
-from scenegrasp.sim.camera import DepthRenderer, Intrinsics
+from scenegrasp.core.camera import Intrinsics
+from scenegrasp.core.frame import Frame
+from scenegrasp.core.geometry import make_pose, rotation_z
+from scenegrasp.sim.camera import DepthRenderer
+from scenegrasp.sim.objects import ObjectModel
 from scenegrasp.sim.sensor import kinect_depth
 from scenegrasp.sim.world import BOX_HALF, World, resting_height, stable_orientation
 
@@ -36,7 +37,7 @@ def single_object_scene(obj: ObjectModel, yaw_deg: float) -> World:
 
 def _drop_from_box(world: World, rng: np.random.Generator) -> None:
     """Drop every object, randomly turned, into the box; settle; lift the box away; settle."""
-    for i, obj in enumerate(world.objects):
+    for i in range(len(world.objects)):
         rot = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
         xy = rng.uniform(-BOX_HALF + 0.04, BOX_HALF - 0.04, 2)
         world.set_object_pose(i, make_pose(rot, [xy[0], xy[1], 0.08 + 0.12 * i]))

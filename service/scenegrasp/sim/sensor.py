@@ -14,10 +14,7 @@ noise the networks are trained with. Its numbers:
   3 px to its left), surfaces seen at grazing angles beyond 78 deg return nothing, and 0.5 % of the
   remaining pixels drop out at random.
 
-``paper_noise``: the paper's noise for simulated views, y' = alpha * y + eps with
-alpha ~ Gamma(k=5000, scale=0.0002) and eps a zero-mean Gaussian-process field of
-sigma = 0.001 m and bandwidth l = 6 px, made as in Dex-Net by upsampling a coarse grid of
-independent Gaussian samples (one every l pixels) with cubic splines.
+The noise the networks are trained with is the paper's (``scenegrasp.core.noise``).
 """
 
 from __future__ import annotations
@@ -25,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from scenegrasp.sim.camera import Intrinsics, backproject
+from scenegrasp.core.camera import Intrinsics, backproject
 
 KINECT_BASELINE, KINECT_DISPARITY_FOCAL, KINECT_SUBPIXEL = 0.075, 580.0, 8.0
 KINECT_RANGE = (0.8, 4.0)  # m
@@ -33,9 +30,6 @@ SHADOW_JUMP, SHADOW_WIDTH = 0.02, 3  # m, px
 GRAZING_LIMIT = np.deg2rad(78.0)
 DROPOUT = 0.005
 LATERAL_PX = 0.8
-
-PAPER_GAMMA_SHAPE, PAPER_GAMMA_SCALE = 5000.0, 0.0002
-PAPER_GP_SIGMA, PAPER_GP_BANDWIDTH = 0.001, 6.0
 
 
 def incidence_angles(depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
@@ -76,21 +70,3 @@ def kinect_depth(depth: np.ndarray, intr: Intrinsics, rng: np.random.Generator) 
     missing = (~valid | shadow[vj, uj] | (theta > GRAZING_LIMIT) | (z < KINECT_RANGE[0]) | (z > KINECT_RANGE[1])
                | (rng.random(z.shape) < DROPOUT))
     return np.where(missing, 0.0, z).astype(np.float32)
-
-
-def gp_noise(shape: tuple[int, int], sigma: float, bandwidth: float, rng: np.random.Generator) -> np.ndarray:
-    """(H, W) smooth zero-mean noise: N(0, sigma^2) on a grid one sample every ``bandwidth`` px, cubic-upsampled."""
-    h, w = shape
-    gh, gw = int(np.ceil(h / bandwidth)) + 1, int(np.ceil(w / bandwidth)) + 1
-    coarse = rng.normal(0.0, sigma, (gh, gw))
-    fine = ndimage.zoom(coarse, (bandwidth, bandwidth), order=3, mode="nearest", grid_mode=True)
-    return fine[:h, :w]
-
-
-def paper_noise(depth: np.ndarray, rng: np.random.Generator, gamma_shape: float = PAPER_GAMMA_SHAPE,
-                gamma_scale: float = PAPER_GAMMA_SCALE, gp_sigma: float = PAPER_GP_SIGMA,
-                gp_bandwidth: float = PAPER_GP_BANDWIDTH) -> np.ndarray:
-    """The paper's simulated-view noise on depth (H, W) m; pixels without a reading stay 0."""
-    alpha = rng.gamma(gamma_shape, gamma_scale)
-    noisy = alpha * depth + gp_noise(depth.shape, gp_sigma, gp_bandwidth, rng)
-    return np.where(depth > 0, noisy, 0.0).astype(np.float32)

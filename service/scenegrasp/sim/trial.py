@@ -16,12 +16,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from scenegrasp.geometry import invert, transform_points
-from scenegrasp.sim import hand
+from scenegrasp.core import hand
+from scenegrasp.core.geometry import invert, transform_points
 from scenegrasp.sim.world import HAND_JOINTS, World
 
-STANDOFF = 0.08  # m, pre-grasp back-off along the approach axis
-LIFT = 0.20  # m
 HOME = np.array([0.0, -0.30, 0.40])  # m, the start position the hand moves back to
 APPROACH_SPEED, MOVE_SPEED = 0.2, 0.3  # m/s
 TICK = 0.01  # s between set-point updates
@@ -89,8 +87,8 @@ def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPEN
         return TrialResult(False, "wider than the gripper", None, 0.0)
     world.set_hand_base(grasp_pose)
     approach_q = np.zeros(4)
-    pre_q = np.array([0.0, 0.0, -STANDOFF, 0.0])
-    world.data.joint("hand_z").qpos = -STANDOFF
+    pre_q = np.array([0.0, 0.0, -hand.STANDOFF, 0.0])
+    world.data.joint("hand_z").qpos = -hand.STANDOFF
     _set_targets(world, pre_q)
     mujoco.mj_forward(world.model, world.data)
     if world.hand_contacts():
@@ -98,7 +96,7 @@ def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPEN
         return TrialResult(False, "collision at pre-grasp", None, 0.0)
 
     motion = Motion(world)
-    motion.run(approach_q, STANDOFF / APPROACH_SPEED)
+    motion.run(approach_q, hand.STANDOFF / APPROACH_SPEED)
     motion.hold(0.3)  # let the hand settle on the grasp pose
     if world.table_geom in {other for _, other in world.hand_contacts()}:
         return _finish(world, False, "hand hit the table on approach", None, motion)
@@ -110,8 +108,8 @@ def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPEN
     motion.watched = held
 
     rot = grasp_pose[:3, :3]
-    lift_q = approach_q + np.r_[rot.T @ np.array([0.0, 0.0, LIFT]), 0.0]
-    motion.run(lift_q, LIFT / MOVE_SPEED)
+    lift_q = approach_q + np.r_[rot.T @ np.array([0.0, 0.0, hand.LIFT]), 0.0]
+    motion.run(lift_q, hand.LIFT / MOVE_SPEED)
     motion.hold(0.2)
     if motion.escaped or held_object(world) != held:
         return _finish(world, False, "dropped while lifting", held, motion)

@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 import trimesh
 
-from scenegrasp.geometry import make_pose, quat_xyzw, quat_xyzw_to_wxyz
-from scenegrasp.objects import ObjectModel
-from scenegrasp.sim import hand
+from scenegrasp.core import hand
+from scenegrasp.core.geometry import make_pose, quat_xyzw, quat_xyzw_to_wxyz
+from scenegrasp.sim.objects import ObjectModel
 
 TABLE_HALF = (0.5, 0.5, 0.025)  # m, table half-extents; its top is the plane z = 0
 TABLE_FRICTION = 0.6

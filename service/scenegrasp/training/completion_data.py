@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from scenegrasp.completion.voxel import GRID, Framing, inside_convex_pieces
-from scenegrasp.geometry import camera_on_sphere, invert, make_pose, rotation_z, transform_points
-from scenegrasp.grasping.analytic import SceneGeometry
-from scenegrasp.objects import load_any
-from scenegrasp.perception import TABLE_MARGIN
-from scenegrasp.sim.camera import KINECT, Intrinsics, backproject, raycast_depth
+from scenegrasp.core.camera import KINECT, Intrinsics, backproject, raycast_depth
+from scenegrasp.core.completion.voxel import GRID, Framing, inside_convex_pieces
+from scenegrasp.core.geometry import camera_on_sphere, invert, make_pose, rotation_z, transform_points
+from scenegrasp.core.grasping.analytic import SceneGeometry
+from scenegrasp.core.perception import TABLE_MARGIN
+from scenegrasp.sim.objects import load_any
 from scenegrasp.sim.sensor import kinect_depth
 from scenegrasp.sim.world import random_stable_rotation, resting_height
 from scenegrasp.training import shards

@@ -28,12 +28,13 @@ import trimesh
 from scipy.spatial import Delaunay, cKDTree
 from tqdm import tqdm
 
-from scenegrasp.completion import network
-from scenegrasp.completion.complete import occupancy_mesh
-from scenegrasp.completion.voxel import Framing
-from scenegrasp.geometry import transform_points
-from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step, provenance
+from scenegrasp.core import checkpoint
+from scenegrasp.core.completion import network
+from scenegrasp.core.completion.complete import occupancy_mesh
+from scenegrasp.core.completion.voxel import Framing
+from scenegrasp.core.geometry import transform_points
 from scenegrasp.training.completion_data import CompletionDataConfig, generate, load_pairs, unpack
+from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 CHAMFER_SAMPLES = 2000
 
@@ -90,7 +91,7 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
     history = {"step": [], "train_loss": [], "val_epoch_step": [], "val_iou": []}
     val_targets = unpack(val["targets"], grid)
     val_observed = unpack(val["inputs"], grid)
-    best, best_state, start, step = None, None, time.perf_counter(), 0
+    best, start, step = BestEpoch("iou"), time.perf_counter(), 0
     loss_log = LossLog(history, log_every)
     for epoch in range(config.epochs):
         model.train()
@@ -113,23 +114,20 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
         history["val_epoch_step"].append(step)
         history["val_iou"].append(val_iou)
         print(f"epoch {epoch + 1}: validation IoU {val_iou:.3f}", file=sys.stderr)
-        if best is None or val_iou > best["iou"]:
-            best = {"iou": val_iou, "observed_iou": float(np.mean(iou(val_observed, val_targets))), "epoch": epoch + 1}
-            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+        best.offer(model, {"iou": val_iou, "observed_iou": float(np.mean(iou(val_observed, val_targets))), "epoch": epoch + 1})
         if time.perf_counter() - start > config.max_minutes * 60:
             break
     minutes = (time.perf_counter() - start) / 60
-    model.load_state_dict(best_state)
-    report = report or out
-    report.mkdir(parents=True, exist_ok=True)
-    _plot_history(history, report / f"{name}_loss.png", name)
     card = {"name": name, **provenance(config.threads),
             "config": asdict(config), "train_pairs": int(len(data["inputs"])), "train_objects": int(len(data["names"])),
             "val_pairs": int(len(val["inputs"])), "val_objects": int(len(val["names"])),
             "parameters": int(sum(p.numel() for p in model.parameters())), "steps": step, "minutes": round(minutes, 1),
-            "validation": best, "history": history}
-    network.save(model, out / f"{name}.pt", card)
-    write_card_markdown(json.loads((out / f"{name}.json").read_text()), out / f"{name}.md")
+            "history": history}
+    finish(model, best, out / f"{name}.pt", card, network.save, write_card_markdown)
+    report = report or out
+    report.mkdir(parents=True, exist_ok=True)
+    _plot_history(history, report / f"{name}_loss.png", name)
+    card["validation"] = best.record
     return {k: card[k] for k in ("name", "train_pairs", "val_pairs", "parameters", "steps", "minutes", "validation")}
 
 
@@ -195,7 +193,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
            workers: int) -> tuple[dict, dict, list, dict]:
     """Synthesize ``config`` into ``data_dir`` and score every view: (metrics by method, per-object
     metrics by object and method, example grids for the PNG, datagen summary)."""
-    from scenegrasp.objects import load_any
+    from scenegrasp.sim.objects import load_any
 
     summary = generate(config, data_dir, workers)
     data = load_pairs(data_dir)
@@ -258,7 +256,7 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
     (views synthesized as the training data were); writes OUT/metrics.json, a per-object chart
     and a PNG of partial input, completion and ground truth for several objects. With
     ``record`` the figures (and a fast-subset figure for the tests) go into the model card."""
-    from scenegrasp.objects import object_names
+    from scenegrasp.sim.objects import object_names
 
     model, card = network.load(model_name)
     names = object_names(spec)
@@ -281,8 +279,9 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
         card["check"] = {"objects": check_objects, "seed": CHECK["seed"], "views_per_object": CHECK["views_per_object"],
                          "samples": samples, "network_iou": check["network"]["iou"],
                          "network_chamfer_mm": check["network"]["chamfer_mm"]}
-        (network.WEIGHTS_DIR / f"{model_name}.json").write_text(json.dumps(card, indent=1))
-        write_card_markdown(card, network.WEIGHTS_DIR / f"{model_name}.md")
+        path = checkpoint.resolve(model_name).with_suffix(".json")
+        path.write_text(json.dumps(card, indent=1))
+        write_card_markdown(card, path.with_suffix(".md"))
     return {m: {key: metrics[m][key] for key in ("iou", "chamfer_mm")} for m in ("network", "observed", "baseline")}
 
 

@@ -27,13 +27,22 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegrasp.geometry import camera_on_sphere, make_pose, rotation_z
-from scenegrasp.grasping import analytic
-from scenegrasp.grasping.image_grasps import (CENTRE, CROP, angle_bins, bin_angles, crop_starts,
-                                               extract_crops, image_grasp_poses, metric_intrinsics, project_grasps)
-from scenegrasp.objects import load_any
-from scenegrasp.sim.camera import raycast_depth
-from scenegrasp.sim.sensor import paper_noise
+from scenegrasp.core.camera import raycast_depth
+from scenegrasp.core.geometry import camera_on_sphere, make_pose, rotation_z
+from scenegrasp.core.grasping import analytic
+from scenegrasp.core.grasping.image_grasps import (
+    CENTRE,
+    CROP,
+    angle_bins,
+    bin_angles,
+    crop_starts,
+    extract_crops,
+    image_grasp_poses,
+    metric_intrinsics,
+    project_grasps,
+)
+from scenegrasp.core.noise import paper_noise
+from scenegrasp.sim.objects import load_any
 from scenegrasp.sim.world import random_stable_rotation, resting_height
 from scenegrasp.training import shards
 

@@ -23,10 +23,11 @@ import torch
 from sklearn.metrics import average_precision_score, balanced_accuracy_score, precision_score, recall_score
 from tqdm import tqdm
 
-from scenegrasp.grasping import fcgqcnn
-from scenegrasp.grasping.image_grasps import CROP, angle_bins, bin_angles
-from scenegrasp.training.steps import LossLog, flushing_denormals, optimiser_step, provenance
+from scenegrasp.core import checkpoint
+from scenegrasp.core.grasping import fcgqcnn
+from scenegrasp.core.grasping.image_grasps import CROP, angle_bins, bin_angles
 from scenegrasp.training.gqcnn_data import DatagenConfig, generate, load_shards
+from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 
 @dataclass(frozen=True)
@@ -141,7 +142,7 @@ def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, repor
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.lr, total_steps=config.epochs * steps_per_epoch, pct_start=0.05)
     loss_fn = torch.nn.BCEWithLogitsLoss(pos_weight=pos_weight)
     history = {"step": [], "train_loss": [], "val_epoch_step": [], "val_loss": [], "val_ap": []}
-    best, best_state, start, step = None, None, time.perf_counter(), 0
+    best, start, step = BestEpoch("ap"), time.perf_counter(), 0
     loss_log = LossLog(history, log_every)
     val_labels = val["positive"].astype(bool)
     for epoch in range(config.epochs):
@@ -169,24 +170,20 @@ def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, repor
         history["val_ap"].append(metrics["ap"])
         print(f"epoch {epoch + 1}: val loss {val_loss:.3f}, balanced accuracy {metrics['balanced_accuracy']:.3f}, "
               f"AP {metrics['ap']:.3f}", file=sys.stderr)
-        if best is None or metrics["ap"] > best["ap"]:
-            best = metrics | {"epoch": epoch + 1}
-            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+        best.offer(model, metrics | {"epoch": epoch + 1})
         if time.perf_counter() - start > config.max_minutes * 60:
             break
     minutes = (time.perf_counter() - start) / 60
-    model.load_state_dict(best_state)
+    card = {"name": name, **provenance(config.threads),
+            "config": asdict(config), "train_objects": n_train_objects, "val_objects": n_val_objects,
+            "train_grasps": int(len(crops)), "train_positive_fraction": round(float(labels.mean()), 3),
+            "val_grasps": int(len(val_labels)), "steps": step, "minutes": round(minutes, 1), "history": history}
+    finish(model, best, out / f"gqcnn_{name}.pt", card, fcgqcnn.save, write_card_markdown)
     report = report or out
     report.mkdir(parents=True, exist_ok=True)
     plot_losses(history, report / f"gqcnn_{name}_loss.png", name)
     plot_crops(model, val, report / f"gqcnn_{name}_val_crops.png")
-    card = {"name": name, **provenance(config.threads),
-            "config": asdict(config), "train_objects": n_train_objects, "val_objects": n_val_objects,
-            "train_grasps": int(len(crops)), "train_positive_fraction": round(float(labels.mean()), 3),
-            "val_grasps": int(len(val_labels)), "steps": step, "minutes": round(minutes, 1),
-            "validation": best, "history": history}
-    fcgqcnn.save(model, out / f"gqcnn_{name}.pt", card)
-    write_card_markdown(json.loads((out / f"gqcnn_{name}.json").read_text()), out / f"gqcnn_{name}.md")
+    card["validation"] = best.record
     return {k: card[k] for k in ("name", "train_grasps", "val_grasps", "steps", "minutes", "validation")}
 
 
@@ -292,7 +289,7 @@ def evaluate_objects(model_name: str, spec: str, views: str | None, out: Path, s
     cameras of the model's view distribution), score them with the network, and write
     OUT/metrics.json (overall and per object) and a per-object bar chart. With ``record``, the
     figures (and a fast-subset figure for the tests) go into the model card."""
-    from scenegrasp.objects import object_names
+    from scenegrasp.sim.objects import object_names
 
     model, card = fcgqcnn.load(model_name)
     views = views or ("all" if card.get("name") == "all" else "top")
@@ -306,7 +303,7 @@ def evaluate_objects(model_name: str, spec: str, views: str | None, out: Path, s
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
     plot_per_object(per_object, out / "per_object.png", f"FC-GQ-CNN '{model_name}' on {spec} ({views} views)")
     if record:
-        path = fcgqcnn.WEIGHTS_DIR / f"gqcnn_{model_name}.json" if not str(model_name).endswith(".pt") else Path(model_name).with_suffix(".json")
+        path = checkpoint.resolve(model_name, "gqcnn_").with_suffix(".json")
         check_objects = ",".join(names[:CHECK["objects"]])
         check = fast_check(model_name, check_objects, views, CHECK["seed"], CHECK["views_per_object"])
         card["test"] = {k: metrics[k] for k in ("objects", "views", "seed", "views_per_object", "balanced_accuracy",

@@ -1,11 +1,15 @@
 """What both networks' training loops share: the optimiser step, the logged running loss,
-denormal flushing for the duration of a run, and the model card's provenance."""
+denormal flushing for the duration of a run, the best validation epoch, and the end of a run
+(best weights back, saved with the model card, JSON and Markdown)."""
 
 from __future__ import annotations
 
+import json
 import platform
 import sys
 from contextlib import contextmanager
+from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -49,3 +53,23 @@ def provenance(threads: int) -> dict[str, str]:
     """The model card's ``command`` (this run's command line, when run as ``scenegrasp``) and ``machine``."""
     return {"command": " ".join(["scenegrasp"] + sys.argv[1:]) if sys.argv[0].endswith("scenegrasp") else "",
             "machine": f"{platform.processor() or platform.machine()}, {threads} threads, torch {torch.__version__}"}
+
+
+class BestEpoch:
+    """The best validation epoch so far (``record``, a dict holding ``key``) and a copy of its weights."""
+
+    def __init__(self, key: str):
+        self.key, self.record, self.state = key, None, None
+
+    def offer(self, model: torch.nn.Module, record: dict) -> None:
+        if self.record is None or record[self.key] > self.record[self.key]:
+            self.record, self.state = record, {k: v.clone() for k, v in model.state_dict().items()}
+
+
+def finish(model: torch.nn.Module, best: BestEpoch, path: Path, card: dict, save: Callable,
+           write_markdown: Callable[[dict, Path], None]) -> None:
+    """End of a run: the best epoch's weights back into ``model``, saved at ``path`` with
+    ``card`` (+ its ``validation`` record) by ``save(model, path, card)``, and the card's .md."""
+    model.load_state_dict(best.state)
+    save(model, path, card | {"validation": best.record})
+    write_markdown(json.loads(path.with_suffix(".json").read_text()), path.with_suffix(".md"))

@@ -1,15 +1,13 @@
 """Shape completion of one segmented object, and its mesh.
 
 1. frame the observed points in the camera-aligned grid (voxel.py) and voxelize them;
-2. T Monte-Carlo dropout passes of the network: mean occupancy and per-voxel variance;
+2. T Monte-Carlo dropout passes of the network, averaged into the mean occupancy;
 3. drop voxels below the table from the mean (not merged with the observed voxels: the network
    has them as input and reproduces the seen surface, while forcing them occupied keeps every
    sensor outlier: a 1.9 cm marker seen from above came out 2.9 cm tall; on the val objects the
    merge cost 0.014 IoU and 0.17 mm Chamfer), marching cubes (scikit-image) at 0.5 on the
    zero-padded grid, a light Taubin smoothing (trimesh; it does not shrink the shape as
-   Laplacian smoothing would), back to the world frame and clamped at the table top;
-4. on request, one mesh per Monte-Carlo sample (for uncertainty-aware grasp ranking).
-Collision shapes for MuJoCo: ``collision_pieces`` (the world's coacd convex decomposition).
+   Laplacian smoothing would), back to the world frame and clamped at the table top.
 """
 
 from __future__ import annotations
@@ -22,9 +20,9 @@ import torch
 import trimesh
 from skimage import measure
 
-from scenegrasp.completion import network
-from scenegrasp.completion.voxel import Framing
-from scenegrasp.geometry import invert, transform_points
+from scenegrasp.core.completion import network
+from scenegrasp.core.completion.voxel import Framing
+from scenegrasp.core.geometry import invert, transform_points
 
 SAMPLES = 10
 SMOOTHING_ITERATIONS = 5
@@ -33,14 +31,13 @@ SURFACE_INSET = 0.5  # voxels the level-0.5 surface is moved inwards (see occupa
 
 @dataclass
 class Completion:
-    """mesh: world-frame trimesh; mean, variance: (G, G, G) occupancy statistics over the samples;
-    framing: the grid's placement in the camera frame; sample_meshes: one per MC sample (on request)."""
+    """mesh: world-frame trimesh (None when nothing is left above the table); mean: (G, G, G)
+    occupancy probability averaged over the Monte-Carlo samples; framing: the grid's placement
+    in the camera frame."""
 
     mesh: trimesh.Trimesh | None
     mean: np.ndarray
-    variance: np.ndarray
     framing: Framing
-    sample_meshes: list[trimesh.Trimesh] = field(default_factory=list)
     timings_ms: dict[str, float] = field(default_factory=dict)
 
 
@@ -74,8 +71,7 @@ class ShapeCompleter:
         self.net, self.card = network.load(model, device)
         self.device, self.samples, self.name = device, samples, str(model)
 
-    def complete(self, points_world: np.ndarray, camera_pose: np.ndarray, table_z: float = 0.0,
-                 sample_meshes: bool = False) -> Completion:
+    def complete(self, points_world: np.ndarray, camera_pose: np.ndarray, table_z: float = 0.0) -> Completion:
         """Complete one object from its observed world points (N, 3) seen from ``camera_pose``."""
         t0 = time.perf_counter()
         points_cam = transform_points(invert(camera_pose), points_world)
@@ -85,19 +81,10 @@ class ShapeCompleter:
         t1 = time.perf_counter()
         probs = self.net.mc_samples(x, self.samples).cpu().numpy()
         t2 = time.perf_counter()
-        mean, variance = probs.mean(axis=0), probs.var(axis=0)
+        mean = probs.mean(axis=0)
         mesh = occupancy_mesh(mean, framing, camera_pose, table_z)
         t3 = time.perf_counter()
-        out = Completion(mesh, mean, variance, framing)
-        if sample_meshes:
-            out.sample_meshes = [m for m in (occupancy_mesh(p, framing, camera_pose, table_z)
-                                             for p in probs) if m is not None]
+        out = Completion(mesh, mean, framing)
         out.timings_ms = {"voxelize": 1e3 * (t1 - t0), "network": 1e3 * (t2 - t1), "mesh": 1e3 * (t3 - t2)}
         return out
 
-
-def collision_pieces(mesh: trimesh.Trimesh) -> list[np.ndarray]:
-    """Convex pieces (vertex arrays) of a completed mesh for MuJoCo (coacd, cached by mesh hash)."""
-    from scenegrasp.objects import convex_decomposition
-
-    return convex_decomposition(mesh)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegrasp.geometry import is_rigid
-from scenegrasp.sim.camera import Intrinsics
+from scenegrasp.core.camera import Intrinsics
+from scenegrasp.core.geometry import is_rigid
 
 
 @dataclass

@@ -21,6 +21,8 @@ import numpy as np
 import open3d as o3d  # noqa: F401  (must be imported before coacd: the reverse order fails with std::bad_cast)
 import trimesh
 
+from scenegrasp.core import hand
+
 DEV_SINGLE = ["004_sugar_box", "005_tomato_soup_can", "006_mustard_bottle", "008_pudding_box",
               "011_banana", "013_apple", "025_mug", "035_power_drill", "037_scissors",
               "040_large_marker", "048_hammer", "056_tennis_ball", "061_foam_brick"]
@@ -35,9 +37,8 @@ YCB_MASS = {"004_sugar_box": 0.514, "005_tomato_soup_can": 0.349, "006_mustard_b
             "048_hammer": 0.665, "056_tennis_ball": 0.058, "061_foam_brick": 0.028}
 DENSITY = 400.0  # kg/m^3, a household average (cardboard, plastic, fruit)
 FRICTION = 0.6  # sliding friction of object surfaces in simulation
-GRIPPER_MAX_OPENING = 0.08  # m, Franka Hand
 VAL_FRACTION = 0.1  # fixed, seeded part of train held out for model selection
-PACKAGE_COLLISION_DIR = Path(__file__).parent / "data" / "collision"
+PACKAGE_COLLISION_DIR = Path(__file__).resolve().parent.parent / "data" / "collision"
 
 
 @dataclass
@@ -64,7 +65,7 @@ class ObjectModel:
     @property
     def fits_gripper(self) -> bool:
         """True when the thinnest side of the bounding box fits the 8 cm opening."""
-        return float(np.min(oriented_extents(self.mesh))) < GRIPPER_MAX_OPENING
+        return float(np.min(oriented_extents(self.mesh))) < hand.MAX_OPENING
 
 
 def oriented_extents(mesh: trimesh.Trimesh) -> np.ndarray:

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenegrasp.geometry import camera_on_sphere, dodecahedron_upper_half
-from scenegrasp.grasping.analytic import SceneGeometry
-from scenegrasp.grasping.image_grasps import CROP, PIXEL_SIZE, metric_intrinsics
-from scenegrasp.sim.camera import Intrinsics, raycast_depth
-from scenegrasp.sim.sensor import paper_noise
+from scenegrasp.core.camera import Intrinsics, raycast_depth
+from scenegrasp.core.geometry import camera_on_sphere, dodecahedron_upper_half
+from scenegrasp.core.grasping.analytic import SceneGeometry
+from scenegrasp.core.grasping.image_grasps import CROP, PIXEL_SIZE, metric_intrinsics
+from scenegrasp.core.noise import paper_noise
 
 VIEW_DISTANCE = 0.6  # m, virtual camera to the objects' centre
 VIEW_SETS = ("stg", "sag")

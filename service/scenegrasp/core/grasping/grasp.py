@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenegrasp.geometry import make_pose, quat_xyzw
+from scenegrasp.core.geometry import make_pose, quat_xyzw
 
 
 @dataclass
@@ -23,10 +23,19 @@ class Grasp:
     score: float | None = None
 
     def to_dict(self) -> dict:
-        return {"position": self.pose[:3, 3].tolist(), "quaternion_xyzw": quat_xyzw(self.pose[:3, :3]).tolist(),
-                "matrix": self.pose.tolist(), "width": float(self.width), "quality": float(self.quality),
-                "object_id": int(self.object_id), "view": self.view,
-                "score": float(self.quality if self.score is None else self.score)}
+        """The wire contract's grasp (v2 names; docs/conventions.md)."""
+        return {"pose": {"position_m": self.pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(self.pose[:3, :3]).tolist()},
+                "matrix": self.pose.tolist(), "width_m": float(self.width), "quality": float(self.quality),
+                "score": float(self.quality if self.score is None else self.score), "object_id": int(self.object_id),
+                "view": {"kind": view_kind(self.view), "name": self.view}}
+
+
+def view_kind(name: str) -> str:
+    """The kind of a view named ``name``: "input" (the request's image), "top", "side" (side0..),
+    or "unspecified" (the benchmark's own planners)."""
+    if name in ("input", "top"):
+        return name
+    return "side" if name.startswith("side") else "unspecified"
 
 
 def grasp_frames(centres: np.ndarray, closing: np.ndarray, approach: np.ndarray) -> np.ndarray:

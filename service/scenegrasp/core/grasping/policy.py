@@ -40,12 +40,11 @@ import numpy as np
 import torch
 from scipy.ndimage import maximum_filter
 
-from scenegrasp.grasping import fcgqcnn
-from scenegrasp.grasping.grasp import Grasp
-from scenegrasp.grasping.image_grasps import (CROP, PIXEL_SIZE, STRIDE, bin_angles, crop_centres, fill_holes,
-                                               image_grasp_poses, resample_to_metric)
-from scenegrasp.sim import hand
-from scenegrasp.sim.camera import Intrinsics
+from scenegrasp.core import hand
+from scenegrasp.core.camera import Intrinsics
+from scenegrasp.core.grasping import fcgqcnn
+from scenegrasp.core.grasping.grasp import Grasp
+from scenegrasp.core.grasping.image_grasps import CROP, PIXEL_SIZE, STRIDE, bin_angles, crop_centres, fill_holes, image_grasp_poses, resample_to_metric
 
 DEPTH_BINS = 8
 DEPTH_RANGE = 0.07  # m from the first grasp depth to the last, where the fingertips' limit allows

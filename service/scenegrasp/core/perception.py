@@ -27,9 +27,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from scenegrasp.frame import Frame
-from scenegrasp.geometry import transform_points
-from scenegrasp.sim.camera import backproject
+from scenegrasp.core.camera import backproject
+from scenegrasp.core.frame import Frame
+from scenegrasp.core.geometry import transform_points
 
 WORKSPACE_HALF = 0.25  # m, square around the world origin kept for planning
 TABLE_MARGIN = 0.010  # m, points lower than this above the table are table (3 sigma of the Kinect at 1.2 m)

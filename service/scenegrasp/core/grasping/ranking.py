@@ -3,8 +3,8 @@ by quality, minus a centre-of-mass term where the object's shape is known.
 
 - Collision: the open hand swept from its pre-grasp pose (grasping/analytic.collision_free)
   against every completed mesh and the table.
-- Reach: inverse kinematics of a Franka Panda (pybullet_data's franka_panda URDF, Apache-2.0:
-  its joint chain and joint limits) at its base pose (default: 60 cm behind the workspace centre
+- Reach: inverse kinematics of a Franka Panda (the joint chain and joint limits of
+  pybullet_data's franka_panda URDF, Apache-2.0, shipped as core/robots/panda.urdf) at its base pose (default: 60 cm behind the workspace centre
   on the -y side, facing +y); a grasp is reachable when a solution within the joint limits puts
   the TCP within REACH_TOLERANCE of the grasp (position) and REACH_ANGLE_TOLERANCE
   (orientation). The parallel jaw is symmetric, so a grasp turned by half a turn about its
@@ -25,34 +25,35 @@ Why the kinematics are written here: the solver runs damped least squares from 1
 both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
 pybullet (and the URDF libraries) evaluate one configuration per call, which made the reach
 check 1.5 s of a 1.7 s SAG request; numpy forward kinematics over the whole batch takes a few
-ms per iteration. The chain is read from the URDF, and a test checks it against pybullet's.
+ms per iteration. The chain is read from the shipped URDF, and a test checks it against pybullet's.
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.grasping.grasp import Grasp
+from scenegrasp.core.grasping.grasp import Grasp
+from scenegrasp_client.franka import READY_JOINTS
 
 TCP_OFFSET = 0.1034  # m, panda_hand (flange) to TCP
 REACH_TOLERANCE = 0.005  # m
 REACH_ANGLE_TOLERANCE = np.deg2rad(3.0)
 DEFAULT_BASE = np.array([[0.0, -1, 0, 0], [1, 0, 0, -0.6], [0, 0, 1, 0], [0, 0, 0, 1]])  # 60 cm behind the workspace centre (-y), facing +y
-READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]  # the Panda's "ready" joint configuration (rad)
 FLIP = np.diag([-1.0, -1.0, 1.0])  # half a turn about the approach (z)
-RANDOM_SEEDS = 13  # fixed random start configurations besides READY (a far-tilted hand is found only from some)
+RANDOM_SEEDS = 13  # fixed random start configurations besides READY_JOINTS (a far-tilted hand is found only from some)
 IK_ITERATIONS = 60
 IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
 
 
 def panda_urdf() -> str:
-    import pybullet_data
-
-    return f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf"
+    """The Panda's kinematic chain shipped with the core (core/robots/panda.urdf)."""
+    return str(Path(__file__).resolve().parent.parent / "robots" / "panda.urdf")
 
 
 def _origin(joint: ET.Element) -> np.ndarray:
@@ -89,7 +90,7 @@ class PandaReach:
         self.upper = np.array([float(lim.get("upper")) for lim in limits])
         if len(self.lower) != 7 or any(np.abs(_axis(j) - [0, 0, 1]).max() > 0 for j, r in zip(chain, self.revolute) if r):
             raise ValueError(f"{urdf}: expected 7 revolute joints about their z axes up to {tip!r}")
-        self.seeds = np.vstack([READY, np.random.default_rng(0).uniform(self.lower, self.upper, (RANDOM_SEEDS, 7))])
+        self.seeds = np.vstack([READY_JOINTS, np.random.default_rng(0).uniform(self.lower, self.upper, (RANDOM_SEEDS, 7))])
 
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(N, 7) joint angles -> (hand poses (N, 4, 4), joint positions (N, 7, 3), joint axes (N, 7, 3)) in the world."""
@@ -188,10 +189,10 @@ def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_g
          max_reach_checks: int = 80, centres: dict[int, np.ndarray] | None = None) -> list[Grasp]:
     """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to
     skip) and reachable by ``reach`` (or None to skip; the best ``max_reach_checks`` collision-free
-    grasps are tried in one batch); a reachable twin replaces its grasp. With ``centres``
+    grasps are tried in one batch); a reachable twin replaces its grasp. ``grasps`` are not changed. With ``centres``
     (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by quality - COM_WEIGHT x
     the distance to the farthest of their object's centres."""
-    from scenegrasp.grasping.analytic import collision_free
+    from scenegrasp.core.grasping.analytic import collision_free
 
     def score(g: Grasp) -> float:
         centre = (centres or {}).get(g.object_id)
@@ -199,9 +200,7 @@ def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_g
             return g.quality
         return g.quality - COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - np.reshape(centre, (-1, 3)), axis=1).max())
 
-    for g in grasps:
-        g.score = score(g)
-    ordered = sorted(grasps, key=lambda g: -g.score)
+    ordered = sorted((replace(g, score=score(g)) for g in grasps), key=lambda g: -g.score)
     if scene is not None and ordered:
         free = collision_free(scene, np.array([g.pose for g in ordered]))
         ordered = [g for g, ok in zip(ordered, free) if ok]
@@ -209,9 +208,4 @@ def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_g
         return ordered[:max_grasps]
     candidates = ordered[:max_reach_checks]
     _, ok, used = reach.solutions(np.array([g.pose for g in candidates]))
-    out = []
-    for g, reached, pose in zip(candidates, ok, used):
-        if reached:
-            g.pose = pose
-            out.append(g)
-    return out[:max_grasps]
+    return [replace(g, pose=pose) for g, reached, pose in zip(candidates, ok, used) if reached][:max_grasps]

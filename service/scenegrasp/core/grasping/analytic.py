@@ -26,10 +26,10 @@ import open3d as o3d
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.grasping.grasp import grasp_frames
-from scenegrasp.sim import hand
-from scenegrasp.sim.camera import table_triangles
-from scenegrasp.sim.trial import STANDOFF
+from scenegrasp.core import hand
+from scenegrasp.core.camera import table_triangles
+from scenegrasp.core.grasping.grasp import grasp_frames
+from scenegrasp.core.hand import STANDOFF
 
 SIGMA_T, SIGMA_R = 0.005, np.deg2rad(3.0)  # grasp pose perturbation (m, rad)
 FRICTION_MEAN, FRICTION_SIGMA = 0.5, 0.1

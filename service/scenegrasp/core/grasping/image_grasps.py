@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from scenegrasp.geometry import transform_points
-from scenegrasp.grasping.grasp import grasp_frames
-from scenegrasp.sim.camera import Intrinsics
+from scenegrasp.core.camera import Intrinsics
+from scenegrasp.core.geometry import transform_points
+from scenegrasp.core.grasping.grasp import grasp_frames
 
 PIXEL_SIZE = 0.0025  # m per metric-image pixel at the reference depth
 CROP = 48  # px: 12 cm

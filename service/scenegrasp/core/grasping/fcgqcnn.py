@@ -13,17 +13,16 @@ the network, so training and dense evaluation cannot disagree about normalisatio
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import torch
 from torch import nn
 
-from scenegrasp.grasping.image_grasps import CROP, N_ANGLES, PIXEL_SIZE, STRIDE
+from scenegrasp.core import checkpoint
+from scenegrasp.core.grasping.image_grasps import CROP, N_ANGLES, PIXEL_SIZE, STRIDE
 
 DEPTH_CLIP = 0.10  # m
 DEPTH_SCALE = 20.0  # 1/m: +-5 cm becomes +-1
-WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 
 
 class FCGQCNN(nn.Module):
@@ -50,21 +49,11 @@ class FCGQCNN(nn.Module):
 
 def save(model: FCGQCNN, path: Path, card: dict) -> None:
     """Weights at ``path`` (.pt) and the model card beside it (.json)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(model.state_dict(), path)
-    card = {"width": model.width, "crop_px": CROP, "pixel_size_m": PIXEL_SIZE, "stride_px": STRIDE,
-            "angle_bins": N_ANGLES} | card
-    path.with_suffix(".json").write_text(json.dumps(card, indent=1))
+    checkpoint.save(model, path, {"width": model.width, "crop_px": CROP, "pixel_size_m": PIXEL_SIZE, "stride_px": STRIDE,
+                                  "angle_bins": N_ANGLES} | card)
 
 
 def load(name_or_path: str | Path, device: str = "cpu") -> tuple[FCGQCNN, dict]:
     """A shipped model by name (``top``, ``all``) or a .pt path, in eval mode, with its card."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = WEIGHTS_DIR / f"gqcnn_{name_or_path}.pt"
-    if not path.exists():
-        raise FileNotFoundError(f"no grasp network weights at {path}: train them with `scenegrasp train gqcnn`")
-    card = json.loads(path.with_suffix(".json").read_text()) if path.with_suffix(".json").exists() else {}
-    model = FCGQCNN(card.get("width", 1.0))
-    model.load_state_dict(torch.load(path, map_location=device, weights_only=True))
-    return model.to(device).eval(), card
+    return checkpoint.load(checkpoint.resolve(name_or_path, "gqcnn_"), lambda c: FCGQCNN(c.get("width", 1.0)),
+                           device, "scenegrasp train gqcnn")

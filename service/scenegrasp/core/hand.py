@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-MAX_OPENING = 0.080  # m, jaw opening at full stroke (2 x 40 mm)
+from scenegrasp_client.franka import LIFT, MAX_OPENING, STANDOFF  # noqa: F401  (their one home, shared with the robot side)
+
 FINGER_LENGTH = 0.054  # m, from fingertip to palm
 FINGERTIP_BEYOND_TCP = 0.009  # m, fingertips lie this far past the TCP along the approach
 FINGER_THICKNESS = 0.018  # m, along y (closing axis)

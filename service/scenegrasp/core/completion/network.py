@@ -12,14 +12,14 @@ training mode (``mc_samples``).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from scenegrasp.core import checkpoint
+
 DROPOUT = 0.2
-WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 
 
 class CompletionNet(nn.Module):
@@ -62,20 +62,10 @@ class CompletionNet(nn.Module):
 
 
 def save(model: CompletionNet, path: Path, card: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(model.state_dict(), path)
-    card = {"width": model.width, "grid": model.grid, "fc": model.fc} | card
-    path.with_suffix(".json").write_text(json.dumps(card, indent=1))
+    checkpoint.save(model, path, {"width": model.width, "grid": model.grid, "fc": model.fc} | card)
 
 
 def load(name_or_path: str | Path = "completion", device: str = "cpu") -> tuple[CompletionNet, dict]:
     """The shipped model (``completion``, ``completion_small``) or a .pt path, in eval mode, with its card."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = WEIGHTS_DIR / f"{name_or_path}.pt"
-    if not path.exists():
-        raise FileNotFoundError(f"no completion weights at {path}: train them with `scenegrasp train completion`")
-    card = json.loads(path.with_suffix(".json").read_text()) if path.with_suffix(".json").exists() else {}
-    model = CompletionNet(card.get("width", 1.0), card.get("grid", 32), card.get("fc", 512))
-    model.load_state_dict(torch.load(path, map_location=device, weights_only=True))
-    return model.to(device).eval(), card
+    return checkpoint.load(checkpoint.resolve(name_or_path), lambda c: CompletionNet(c.get("width", 1.0), c.get("grid", 32), c.get("fc", 512)),
+                           device, "scenegrasp train completion")

@@ -1,0 +1,41 @@
+"""What went wrong in a plan request, once for both front doors: each exception is one outcome,
+with its metrics label, HTTP status and gRPC status code.
+
+    RequestError (the caller's input)      invalid      422 (413 when too large)  INVALID_ARGUMENT
+    NotReady (models still loading)        unavailable  503                       UNAVAILABLE
+    FileNotFoundError (a network missing)  unavailable  503                       UNAVAILABLE
+    TimeoutError (past the deadline)       timeout      504                       DEADLINE_EXCEEDED
+    anything else (a failure of ours)      error        500                       INTERNAL (logged)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from scenegrasp.api.schemas import RequestError, TooLarge
+
+
+class NotReady(Exception):
+    """The service cannot plan yet: its models are loading, or failed to load."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    label: str  # the metrics' status label
+    http_status: int
+    grpc_code: str  # a grpc.StatusCode name
+    field: str  # the request field at fault, "" when none
+    message: str
+    logged: bool = False  # a failure of ours, logged with its traceback
+
+
+def outcome_of(exc: BaseException, request_id: str) -> Outcome:
+    if isinstance(exc, RequestError):
+        return Outcome("invalid", 413 if isinstance(exc, TooLarge) else 422, "INVALID_ARGUMENT", exc.field, exc.message)
+    if isinstance(exc, NotReady):
+        return Outcome("unavailable", 503, "UNAVAILABLE", "", str(exc))
+    if isinstance(exc, FileNotFoundError):
+        return Outcome("unavailable", 503, "UNAVAILABLE", "request.method", str(exc))
+    if isinstance(exc, TimeoutError):
+        return Outcome("timeout", 504, "DEADLINE_EXCEEDED", "request.options.timeout_s", "the plan took longer than the request's deadline")
+    return Outcome("error", 500, "INTERNAL", "", f"internal error ({type(exc).__name__}); request id {request_id}", logged=True)
