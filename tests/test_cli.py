@@ -49,6 +49,10 @@ def test_bad_spec_is_a_clear_error(tmp_path, capsys):
     assert main(["bench", "single", "--planner", "oracle", "--objects", "nope", "--out", str(tmp_path)]) == 2
     assert "unknown object spec" in capsys.readouterr().err
     assert main(["bench", "single", "--planner", "magic", "--objects", "ycb:013_apple", "--out", str(tmp_path)]) == 2
+    # clutter has one camera: several angles are refused, not silently replaced
+    assert main(["bench", "clutter", "--planner", "naive", "--objects", "ycb:013_apple", "--angles", "30,90",
+                 "--out", str(tmp_path)]) == 2
+    assert "one camera angle" in capsys.readouterr().err
 
 
 def test_bench_single_writes_results_report_and_pngs(tmp_path):

@@ -169,3 +169,27 @@ def test_request_validation_names_fields():
     with pytest.raises(RequestError) as err:
         make_frame(check_depth(np.full((48, 64), 0.8, np.float32)), parse_request_json(ok.replace('"cx_px": 32', '"cx_px": 99')))
     assert err.value.field == "request.intrinsics.cx_px"
+
+
+def test_plan_seeds_itself_and_leaves_its_answer_alone():
+    """The same frame and seed give the same grasps whatever torch's global generator was left at
+    (plan seeds the Monte-Carlo dropout itself), and the objects it answers cannot be changed."""
+    import dataclasses
+    from pathlib import Path
+
+    import torch
+
+    from scenegrasp.core.frame import Frame
+    from scenegrasp.core.pipeline import GraspPipeline
+
+    frame = Frame.load(Path(__file__).parent / "data" / "mustard_45.npz")
+    pipeline = GraspPipeline("cpu")
+    torch.manual_seed(1)
+    first = pipeline.plan(frame, "stg", max_grasps=5, seed=3)
+    torch.manual_seed(2)
+    torch.rand(100)
+    second = pipeline.plan(frame, "stg", max_grasps=5, seed=3)
+    assert first.grasps and [g.to_dict() for g in first.grasps] == [g.to_dict() for g in second.grasps]
+    assert len(first.objects) == 1 and first.objects[0].point_count > 1000
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        first.objects[0].bounds = []

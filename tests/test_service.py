@@ -13,6 +13,7 @@ import requests
 from scenegrasp.api.server import loopback_server
 from scenegrasp.core.checkpoint import WEIGHTS_DIR
 from scenegrasp.core.geometry import is_rigid, quat_xyzw
+from scenegrasp.core.hand import MAX_OPENING
 
 pytestmark = pytest.mark.skipif(not (WEIGHTS_DIR / "gqcnn_top.pt").exists()
                                 or not (WEIGHTS_DIR / "completion.pt").exists(), reason="weights not shipped")
@@ -79,7 +80,7 @@ def test_http_plan_answers_the_wire_contract(server, frame, method):
         m = np.array(g["matrix"])
         assert is_rigid(m) and np.allclose(m[:3, 3], g["pose"]["position_m"])
         assert np.allclose(quat_xyzw(m[:3, :3]), g["pose"]["orientation_xyzw"])
-        assert 0 < g["width_m"] <= 0.08 and 0 <= g["quality"] <= 1
+        assert 0 < g["width_m"] <= MAX_OPENING and 0 <= g["quality"] <= 1
         assert np.linalg.norm(m[:2, 3]) < 0.15  # on the brick, near the workspace centre
     scores = [g["score"] for g in a["grasps"]]  # ranked by quality minus the centre-of-mass term
     assert scores == sorted(scores, reverse=True) and all(g["score"] <= g["quality"] + 1e-9 for g in a["grasps"])

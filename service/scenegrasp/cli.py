@@ -1,4 +1,4 @@
-"""The ``scenegrasp`` command (DESIGN "Command-line contract")."""
+"""The ``scenegrasp`` command (the README's "Commands"; frames and units in docs/conventions.md)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,9 @@ import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+SINGLE_ANGLES = [30.0, 45.0, 90.0]  # deg, the paper's single-object camera angles
+CLUTTER_ANGLE = 45.0  # deg, the paper's clutter camera
 
 
 def _floats(text: str) -> list[float]:
@@ -65,6 +68,10 @@ def cmd_bench(args) -> int:
     from scenegrasp.bench.planners import make_planner
     from scenegrasp.sim.objects import load_objects
 
+    if args.angles is None:
+        args.angles = SINGLE_ANGLES if args.protocol == "single" else [CLUTTER_ANGLE]
+    if args.protocol == "clutter" and len(args.angles) != 1:
+        raise ValueError(f"bench clutter takes one camera angle (--angles {CLUTTER_ANGLE:g}), got {args.angles}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     objects = load_objects(args.objects)
@@ -213,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="scenegrasp", description="Grasp planning beyond top grasps through scene completion")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("scene", help="simulate a scene and write a frame file (DESIGN frame format)")
+    p = sub.add_parser("scene", help="simulate a scene and write a frame file (docs/conventions.md)")
     p.add_argument("--objects", required=True, help="object SPEC (single scenes use its first object)")
     p.add_argument("--angle", type=float, default=45.0, help="camera angle to the table plane, deg")
     p.add_argument("--orientation", type=float, default=0.0, help="object yaw, deg (single scenes)")
@@ -230,7 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "segmentation: perception's regions against the true objects in clutter (objects default: val)")
     p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top")
     p.add_argument("--objects", help="object SPEC")
-    p.add_argument("--angles", type=_floats, default=[30.0, 45.0, 90.0], help="camera angles, deg (clutter: the first)")
+    p.add_argument("--angles", type=_floats, default=None,
+                   help="camera angles, deg (single: default 30,45,90; clutter: one angle, default 45)")
     p.add_argument("--orientations", type=int, default=5, help="paper yaws per object at angles below 90 deg")
     p.add_argument("--scenes", type=int, default=10, help="clutter scenes")
     p.add_argument("--mode", default="box", choices=["box", "pile", "packed"], help="clutter protocol")
@@ -259,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("plan", help="plan grasps for one frame file")
-    p.add_argument("frame", help="frame .npz (DESIGN frame format)")
+    p.add_argument("frame", help="frame .npz (docs/conventions.md)")
     p.add_argument("--method", default="stg", choices=["baseline", "stg", "sag"])
     p.add_argument("--sag-model", default="all", choices=["all", "top"], help="grasp network for SAG views")
     p.add_argument("--max-grasps", type=int, default=10)
@@ -321,8 +329,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "command", None) == "bench" and args.protocol == "clutter" and args.angles == [30.0, 45.0, 90.0]:
-        args.angles = [45.0]
     try:
         return args.func(args)
     except (ValueError, NotImplementedError, FileNotFoundError) as exc:
