@@ -1,7 +1,7 @@
 """Executing a planned grasp on a robot through a motion adapter.
 
 A ``MotionAdapter`` is the four things a grasp needs from an arm with a parallel gripper, in the
-world frame the planner answered in (DESIGN TCP convention: z approach, y closing axis):
+world frame the planner answered in (the TCP frame of docs/conventions.md: z approach, y closing axis):
 
     open_gripper(width)      open the jaws to ``width`` m
     move_to(tcp_pose)        move the TCP in a straight line to a (4, 4) pose; False if it cannot

@@ -1,4 +1,4 @@
-"""The benchmark protocols (REFERENCE section 1 and 4).
+"""The benchmark protocols, the paper's and VGN's (Breyer et al., CoRL 2020).
 
 single: each object at the workspace centre, the real camera at each angle to the table; at
 angles below 90 deg every one of ``orientations`` paper yaws (0, 72, ... deg), at 90 deg one;

@@ -1,4 +1,4 @@
-"""The frame: one depth image with its camera, the planner's input (DESIGN "Frame file").
+"""The frame: one depth image with its camera, the planner's input (docs/conventions.md, "The frame file").
 
 File format (.npz): ``depth`` (H, W) float32 metres (0 or NaN = no reading), ``K`` (3, 3),
 ``camera_pose`` (4, 4) camera-to-world (OpenCV camera frame); optional ``segmask`` (H, W) int

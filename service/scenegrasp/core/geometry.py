@@ -1,6 +1,6 @@
 """Rigid transforms, quaternions and viewpoint geometry (metres, radians).
 
-Quaternions are [x, y, z, w] in every public API (DESIGN); MuJoCo's own [w, x, y, z] order is
+Quaternions are [x, y, z, w] in every public API (docs/conventions.md); MuJoCo's own [w, x, y, z] order is
 converted only at the MuJoCo boundary (``quat_xyzw_to_wxyz``).
 """
 

@@ -1,6 +1,6 @@
 """Franka Hand geometry, shared by the MuJoCo model and the analytic collision checks.
 
-All boxes are in the grasp (TCP) frame of the DESIGN: origin between the finger pads, z the
+All boxes are in the grasp (TCP) frame (docs/conventions.md): origin between the finger pads, z the
 approach direction, y the closing axis. Dimensions follow the Franka Hand data sheet and
 drawings (80 mm maximum stroke, about 204 mm wide, 63 mm deep; TCP 103.4 mm below the flange):
 the pads are 18 mm wide and run 36 mm up the finger from its tip.

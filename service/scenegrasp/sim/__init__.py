@@ -1,1 +1,3 @@
-"""The simulated world: MuJoCo scenes, cameras and sensor models, the Panda hand and grasp trials."""
+"""The simulated world, the only package that imports MuJoCo: the object sets, MuJoCo scenes, the
+"real" camera's placement and renderer, the Kinect sensor model, grasp trials and the simulated
+robot adapter. It uses the core's camera math and hand geometry; the core never imports it."""

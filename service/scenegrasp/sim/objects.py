@@ -1,10 +1,10 @@
-"""Object sets (../shared/OBJECTS.md): meshes at metric scale with mass, friction and convex
+"""Object sets (docs/objects.md): meshes at metric scale with mass, friction and convex
 collision pieces.
 
 Each object is a watertight-or-not triangle mesh in its own frame (origin at the centre of its
 bounding box) plus a list of convex pieces for physics and collision checking:
 - YCB and folder meshes: a convex decomposition by coacd on a decimated copy, deterministic
-  (seed 0) and cached on disk (the dev objects' decompositions ship in ``data/collision``);
+  (seed 0) and cached on disk (``$SCENEGRASP_CACHE``, default ~/.cache/scenegrasp);
 - pybullet random_urdfs: the convex pieces the .obj is made of (its connected components);
 - procedural primitives: the primitives themselves.
 """
@@ -38,7 +38,6 @@ YCB_MASS = {"004_sugar_box": 0.514, "005_tomato_soup_can": 0.349, "006_mustard_b
 DENSITY = 400.0  # kg/m^3, a household average (cardboard, plastic, fruit)
 FRICTION = 0.6  # sliding friction of object surfaces in simulation
 VAL_FRACTION = 0.1  # fixed, seeded part of train held out for model selection
-PACKAGE_COLLISION_DIR = Path(__file__).resolve().parent.parent / "data" / "collision"
 
 
 @dataclass
@@ -99,11 +98,10 @@ def convex_decomposition(mesh: trimesh.Trimesh, max_pieces: int = 16) -> list[np
     key = hashlib.sha1(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
                        + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes()
                        + f"coacd-v1-{max_pieces}".encode()).hexdigest()[:16]
-    for folder in (PACKAGE_COLLISION_DIR, cache_dir() / "collision"):
-        path = folder / f"{key}.npz"
-        if path.exists():
-            with np.load(path) as data:
-                return [data[k] for k in sorted(data.files, key=lambda s: int(s[1:]))]
+    path = cache_dir() / "collision" / f"{key}.npz"
+    if path.exists():
+        with np.load(path) as data:
+            return [data[k] for k in sorted(data.files, key=lambda s: int(s[1:]))]
     import coacd
 
     coacd.set_log_level("error")

@@ -78,7 +78,7 @@ def held_object(world: World) -> int | None:
 
 def run_trial(world: World, grasp_pose: np.ndarray, width: float = hand.MAX_OPENING,
               rotate: bool = True, remove_on_success: bool = False) -> TrialResult:
-    """Execute one grasp (TCP pose (4, 4) in world, DESIGN convention) in ``world``.
+    """Execute one grasp (TCP pose (4, 4) in world, docs/conventions.md) in ``world``.
 
     The jaws open to the full stroke before the approach whatever ``width`` says (the Panda
     gripper opens fully between grasps); ``width`` is only checked against the stroke.

@@ -4,7 +4,7 @@ drop clutter from, one re-posable virtual camera and a floating Franka Hand on a
 The hand's root body sits at a pose set per trial (``set_hand_base``); below it three slide
 joints along the root's own axes and one hinge about its approach axis move the TCP, each
 driven by a position actuator, with gravity compensation: a hand moved through a mocap body
-closed on objects but left them on the table when lifting (REFERENCE section 5).
+closed on objects but left them on the table when lifting.
 """
 
 from __future__ import annotations

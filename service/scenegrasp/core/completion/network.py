@@ -1,5 +1,5 @@
 """The shape-completion network: a 3D convolutional hourglass with skip connections and dropout
-(the Lundell et al. 2019 design, REFERENCE section 3, scaled to this CPU).
+(the Lundell et al. 2019 design, scaled to a CPU).
 
 (B, 1, G, G, G) partial occupancy -> (B, 1, G, G, G) occupancy logits, G = 32 by default.
 Encoder: three Conv3d (kernel 4, stride 2, padding 1) G -> G/2 -> G/4 -> G/8 with C, 2C, 4C

@@ -1,4 +1,4 @@
-"""The camera-aligned voxel framing of a partial object cloud (REFERENCE section 3, Lundell 2019).
+"""The camera-aligned voxel framing of a partial object cloud (Lundell, Verdoja and Kyrki, IROS 2019).
 
 The grid's axes are the camera's (OpenCV: x right, y down, z forward); the bounding-box centre
 of the observed points sits at grid fraction (0.5, 0.5, 0.45) and the voxel edge is the box's

@@ -12,7 +12,7 @@
 - Quality: probability of force closure (both contact normals within the friction cone of the
   line joining the contacts, half-angle arctan mu) over Monte-Carlo perturbations of the grasp
   pose relative to the object (sigma 5 mm and 3 deg, covering gripper and object pose error)
-  and of friction mu ~ N(0.5, 0.1), as in Dex-Net 2.0 (REFERENCE section 2). Colliding grasps
+  and of friction mu ~ N(0.5, 0.1), as in Dex-Net 2.0 (Mahler et al., RSS 2017). Colliding grasps
   score 0.
 """
 

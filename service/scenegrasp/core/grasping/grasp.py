@@ -1,4 +1,4 @@
-"""The 6-DoF parallel-jaw grasp (DESIGN "Grasp (TCP) frame")."""
+"""The 6-DoF parallel-jaw grasp (docs/conventions.md, "Grasp (TCP)")."""
 
 from __future__ import annotations
 

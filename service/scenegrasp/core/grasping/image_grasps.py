@@ -10,7 +10,7 @@ metres at a reference depth (the median depth of the objects), whatever the came
 intrinsics and distance. A crop of CROP x CROP pixels (12 cm) spans the open Franka hand
 (8 cm stroke plus the fingers) with a margin. Angles come in N_ANGLES bins over [-pi/2, pi/2)
 (a parallel-jaw grasp is symmetric under a half turn): bin b is the angle
-pi/2 - (b + 0.5) pi / N_ANGLES, the FC-GQ-CNN convention (REFERENCE section 2).
+pi/2 - (b + 0.5) pi / N_ANGLES, the FC-GQ-CNN convention (Satish, Mahler and Goldberg, RA-L 2019).
 
 A crop starting at row r0, column c0 is centred at (u, v) = (c0 + CENTRE, r0 + CENTRE) with
 CENTRE = (CROP - 1) / 2, between four pixels; the fully convolutional network's output cell

@@ -27,7 +27,7 @@ For each object of the mask (or for the whole valid image when there is no mask)
    what remains. Local maxima of the best angle alone kept one grasp per smooth quality hill (one
    per apple or box top) at one angle, and ranking had nothing to fall back on when that one
    collided (the hand closing across a bottle's long side);
-4. turn each into a 6-DoF grasp in the world (approach along the optical axis, DESIGN TCP
+4. turn each into a 6-DoF grasp in the world (approach along the optical axis, docs/conventions.md TCP
    frame), with the jaw opening read off the depth profile along the closing axis.
 """
 
