@@ -193,7 +193,7 @@ def cmd_plan(args) -> int:
 
     frame = Frame.load(args.frame)
     pipeline = GraspPipeline(resolve_device(args.device), check_reach=not args.no_reach)
-    result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_model)
+    result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_network)
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
     else:
@@ -269,7 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan grasps for one frame file")
     p.add_argument("frame", help="frame .npz (docs/conventions.md)")
     p.add_argument("--method", default="stg", choices=["baseline", "stg", "sag"])
-    p.add_argument("--sag-model", default="all", choices=["all", "top"], help="grasp network for SAG views")
+    p.add_argument("--sag-network", "--sag-model", dest="sag_network", default="all", choices=["all", "top"],
+                   help="grasp network for SAG views (--sag-model: its v1 name)")
     p.add_argument("--max-grasps", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])

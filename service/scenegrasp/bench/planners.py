@@ -95,14 +95,14 @@ class PipelinePlanner:
     FC-GQ-CNN on the real image, ``stg`` and ``sag`` the scene-completion planners; every method
     drops grasps the Panda cannot reach (the paper executes the first kinematically feasible grasp)."""
 
-    def __init__(self, name: str, method: str, sag_model: str = "all", seed: int = 0):
+    def __init__(self, name: str, method: str, sag_network: str = "all", seed: int = 0):
         from scenegrasp.core.pipeline import GraspPipeline
 
-        self.name, self.method, self.sag_model, self.seed = name, method, sag_model, seed
+        self.name, self.method, self.sag_network, self.seed = name, method, sag_network, seed
         self.pipeline = GraspPipeline("cpu")
 
     def plan(self, frame: Frame) -> list[Grasp]:
-        return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_model=self.sag_model).grasps
+        return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_network=self.sag_network).grasps
 
 
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0) -> Planner:

@@ -8,7 +8,7 @@
 Methods: ``baseline`` runs the grasp network on the input view itself (the paper's FC-GQ-CNN
 baseline; no completion, so only reach is checked); ``stg`` uses the top view of the completed
 scene; ``sag`` the 6 dodecahedron views, with the grasp network trained on hemisphere views
-(``all``) by default, or on top views (``sag_model="top"``), the paper's configuration.
+(``all``) by default, or on top views (``sag_network="top"``), the paper's configuration.
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ class GraspPipeline:
         self.completion_model = completion_model
 
     def plan(self, frame: Frame, method: str = "stg", max_grasps: int = 10, seed: int = 0,
-             sag_model: str = "all", table_z: float = 0.0) -> PlanResult:
+             sag_network: str = "all", table_z: float = 0.0) -> PlanResult:
         """Ranked grasps for ``frame`` by ``method`` (baseline, stg or sag). ``seed`` seeds the
         views' noise and the Monte-Carlo dropout (torch's global generator): same frame and
         seed, same answer."""
@@ -126,7 +126,7 @@ class GraspPipeline:
             objects = [_found(k + 1, points[r], meshes.get(k + 1)) for k, r in enumerate(regions)]
             if not meshes:
                 return self._result([], objects, clock)
-            scene, grasps = self._grasp_completed_scene(meshes, method, sag_model, table_z, seed, clock)
+            scene, grasps = self._grasp_completed_scene(meshes, method, sag_network, table_z, seed, clock)
             kept = sorted(meshes)
             groups = touching_groups(points, [regions[k - 1] for k in kept])
             centres = dict(zip(kept, centres_of_mass([meshes[k] for k in kept], groups)))  # own and group's, (2, 3) each
@@ -154,7 +154,7 @@ class GraspPipeline:
                 meshes[k + 1] = mesh
         return meshes
 
-    def _grasp_completed_scene(self, meshes: dict, method: str, sag_model: str, table_z: float, seed: int,
+    def _grasp_completed_scene(self, meshes: dict, method: str, sag_network: str, table_z: float, seed: int,
                                clock: StageClock) -> tuple[SceneGeometry, list[Grasp]]:
         """The estimated scene (completed meshes and the table), its views (stg: top; sag: the
         dodecahedron's upper half) with the paper's noise, and the grasp network's grasps on each,
@@ -163,7 +163,7 @@ class GraspPipeline:
         scene = SceneGeometry([meshes[k] for k in kept], table_z, cast_table=True)
         views = render_views(scene, method, np.random.default_rng(seed))
         clock.lap("render")
-        policy = self.policies["top"] if method == "stg" else self.policies[sag_model]
+        policy = self.policies["top"] if method == "stg" else self.policies[sag_network]
         grasps = []
         for view in views:
             result = policy.plan(view.depth, view.intrinsics, view.camera_pose, view.mask, top_k=30, view=view.name,

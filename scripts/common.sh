@@ -1,0 +1,23 @@
+# Sourced by setup.sh and setup_serve.sh: the Debian packages and a virtual environment with torch.
+
+# install_debs PKG...: the Debian packages not yet installed (sudo when not root)
+install_debs() {
+  local missing=()
+  for p in "$@"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+  if [ ${#missing[@]} -gt 0 ]; then
+    local SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  fi
+}
+
+# venv_with_torch VENV: the virtual environment VENV with pip upgraded and torch installed first and
+# pinned (an unpinned torch pulls a multi-GB CUDA build); TORCH_VERSION and TORCH_INDEX_URL (the
+# Dockerfile's CUDA variant) pick another build
+venv_with_torch() {
+  local PY=${PYTHON:-python3.11}
+  command -v "$PY" >/dev/null || PY=python3
+  [ -x "$1/bin/python" ] || "$PY" -m venv "$1"
+  "$1/bin/pip" install -q --upgrade pip
+  "$1/bin/pip" install -q "torch==${TORCH_VERSION:-2.13.0}" ${TORCH_INDEX_URL:+--index-url "$TORCH_INDEX_URL"}
+}
