@@ -2,7 +2,7 @@
 # Regenerate the gRPC stubs of proto/scenegrasp/v2/planner.proto into the client package
 # (scenegrasp_client/_proto), which the server imports too. protoc names the modules after the
 # proto path (scenegrasp.v2...), which would clash with the server package, so the stub's import
-# of its messages is rewritten to a relative one. Needs grpcio-tools (the `serve` extra).
+# of its messages is rewritten to a relative one. Needs grpcio-tools (the `test` extra pins the version that made the committed stubs).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}

@@ -37,6 +37,12 @@ def test_core_and_api_import_no_outer_layer():
     assert not offending, "\n".join(offending)
 
 
+def test_only_the_simulated_world_imports_mujoco():
+    offending = [f"{path.relative_to(ROOT)}" for path in sorted(PACKAGE.rglob("*.py"))
+                 if not path.is_relative_to(PACKAGE / "sim") and any(n.split(".")[0] == "mujoco" for n in imported_modules(path))]
+    assert not offending, offending
+
+
 def test_the_layer_check_sees_lazy_imports(tmp_path):
     """The check above would catch an import hidden inside a function."""
     module = tmp_path / "m.py"

@@ -2,7 +2,7 @@
 
 Training: Adam, binary cross-entropy per voxel (the Lundell 2019 loss), mirror augmentation
 about the camera's vertical plane (x -> -x: a mirrored scene is a real scene); the epoch with the
-best validation IoU (OBJECTS.md ``val`` objects) is kept.
+best validation IoU (docs/objects.md ``val`` objects) is kept.
 
 Evaluation, on objects never trained on: each view is completed by the network (T MC samples,
 mean thresholded at 0.5, as the service meshes it) and compared with the object's

@@ -1,6 +1,6 @@
 """`scenegrasp datagen gqcnn`: labelled image grasps for the FC-GQ-CNN.
 
-For each object (train objects only, OBJECTS.md) in a stable pose at a random yaw on the table,
+For each object (train objects only, docs/objects.md) in a stable pose at a random yaw on the table,
 a few cameras look at it: ``top`` views within TOP_TILT of straight down (Dex-Net's setting,
 the paper's network), or ``all`` views from anywhere on the upper hemisphere down to
 MIN_ELEVATION (below the 26.6 deg of the dodecahedron's side faces). Each view is ray cast

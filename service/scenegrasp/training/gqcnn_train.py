@@ -4,7 +4,7 @@ Training: Adam with a cosine learning-rate decay on crops of one or more dataset
 binary cross-entropy on the logit of each crop's own angle bin, positives weighted by the
 negative/positive ratio. Augmentation: the 8 flips and quarter-turn transposes of the square
 crop, each with its angle bins remapped (a mirrored scene is a real scene; the hand is
-symmetric about both its planes). The held-out figures come from validation objects (OBJECTS.md
+symmetric about both its planes). The held-out figures come from validation objects (docs/objects.md
 ``val``), synthesized the same way; the epoch with the best validation average precision is
 kept. Test objects (YCB) are only ever seen by ``evaluate_objects``.
 """
