@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from scenegrasp.cli import main
 from scenegrasp.core.frame import Frame
@@ -80,3 +81,32 @@ def test_clutter_report_counts_the_scenes_each_object_was_left_in():
               trial("stg", 1, "b", True), trial("naive", 0, "", False), trial("naive", 1, "a", True)]
     lines = _not_cleared_lines(trials, ["a", "/meshes/b.obj"], scenes=2)
     assert lines[-2:] == ["| a | 1 | 0 |", "| b | 2 | 1 |"]  # columns: naive, stg
+
+
+def test_scene_in_the_robot_base_frame_plans_with_no_cell_and_a_cell_file_moves_it(tmp_path, capsys):
+    """`scene --world-frame base` writes a frame with no cell (the camera pose in the robot base
+    frame); `plan` finds the table itself. The simulator's frame with the simulator's cell as a
+    file gives the same grasp, in that frame."""
+    from scenegrasp.core.checkpoint import WEIGHTS_DIR
+    from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
+
+    if not (WEIGHTS_DIR / "completion.pt").exists():
+        pytest.skip("completion model not shipped")
+    base, sim = tmp_path / "base.npz", tmp_path / "sim.npz"
+    for out, frame in ((base, "base"), (sim, "sim")):
+        assert main(["scene", "--objects", "ycb:061_foam_brick", "--angle", "45", "--world-frame", frame, "--out", str(out)]) == 0
+    assert Frame.load(base).cell is None and Frame.load(sim).cell is not None
+    capsys.readouterr()
+    assert main(["plan", str(base), "--json", "--max-grasps", "1"]) == 0
+    in_base = json.loads(capsys.readouterr().out)
+    assert in_base["diagnostics"]["table"]["source"] == "auto" and in_base["grasps"]
+    cell_file = tmp_path / "cell.json"
+    cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
+    assert main(["plan", str(sim), "--json", "--max-grasps", "1", "--cell", str(cell_file)]) == 0
+    in_sim = json.loads(capsys.readouterr().out)
+    moved = SIM_BASE @ np.array(in_base["grasps"][0]["matrix"])
+    assert np.linalg.norm(moved[:3, 3] - np.array(in_sim["grasps"][0]["matrix"])[:3, 3]) < 0.02
+    assert in_sim["diagnostics"]["table"]["source"] == "height"
+    (tmp_path / "bad.json").write_text('{"table": {"height_m": "low"}}')
+    assert main(["plan", str(sim), "--cell", str(tmp_path / "bad.json")]) == 2
+    assert "cell.table" in capsys.readouterr().err

@@ -52,7 +52,7 @@ def test_invalid_frames_are_named():
 def test_table_is_removed_from_object_points(apple_world, rng):
     with DepthRenderer(apple_world) as renderer:
         frame = capture(apple_world, renderer, real_camera_pose(45), KINECT, rng)
-    pts, _ = object_points(frame)
+    pts, _ = object_points(frame, frame.cell)
     regions = segment(pts, frame.camera_pose[:3, 3])
     apple = pts[regions[0]]
     assert len(apple) > 200 and apple[:, 2].min() > 0.009

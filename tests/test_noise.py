@@ -44,3 +44,20 @@ def test_kinect_model_axial_noise_quantisation_and_shadows():
     u = np.arange(640)
     grazing = np.tile(np.exp(0.012 * (u - 270)).astype(np.float32), (480, 1))  # a surface seen at about 82 deg
     assert (kinect_depth(grazing, KINECT, np.random.default_rng(1))[:, 280:360] == 0).mean() > 0.9
+
+
+def test_d435_model_noise_grows_with_the_square_of_distance_and_drops_edges():
+    from scenegrasp.core.camera import D435
+    from scenegrasp.sim.sensor import D435_RANGE, d435_depth
+
+    depth = np.full((480, 848), 0.5, np.float32)
+    depth[:, 424:] = 1.0  # a step: near on the left, far on the right
+    depth[:40, :40] = 0.2  # closer than the D435's minimum range
+    out = d435_depth(depth, D435, np.random.default_rng(3))
+    near, far = out[60:420, 60:380], out[60:420, 460:800]
+    near, far = near[near > 0], far[far > 0]
+    assert far.std() / near.std() == pytest.approx(4.0, rel=0.25)  # (1.0 / 0.5)^2
+    assert 0.002 < far.std() < 0.005 and np.allclose(far * 1000, np.round(far * 1000), atol=1e-3)  # mm steps
+    assert 0.3 < (out[100:400, 422:427] == 0).mean() < 0.7  # about half the pixels along the step dropped
+    assert (out[60:420, 460:800] == 0).mean() < 0.02  # away from edges only the random dropout
+    assert np.all(out[:38, :38] == 0) and D435_RANGE[0] > 0.2

@@ -10,8 +10,9 @@ from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make
 from scenegrasp.core.geometry import is_rigid
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp, grasp_frames, top_down_pose
-from scenegrasp.core.grasping.ranking import PandaReach, rank
+from scenegrasp.core.grasping.ranking import TCP_OFFSET, ArmReach, rank
 from scenegrasp.core.views import render_views, view_poses
+from scenegrasp.sim.cell import SIM_BASE
 
 
 def _box(x=0.0, size=0.05):
@@ -47,7 +48,7 @@ def test_rendered_views_see_each_mesh_under_its_own_mask():
 
 @pytest.fixture(scope="module")
 def reach():
-    return PandaReach()
+    return ArmReach("panda", SIM_BASE)
 
 
 def test_panda_reach_inside_and_outside_its_workspace(reach):
@@ -89,7 +90,7 @@ def test_panda_kinematics_match_pybullet(reach):
     grasp = top_down_pose(np.array([0.1, 0.05, 0.04]), np.array([1.0, 1.0]))
     q, used = reach.joint_solution(grasp)
     tip = reach.forward(q[None])[0][0]
-    assert np.linalg.norm(tip[:3, 3] + 0.1034 * tip[:3, 2] - used[:3, 3]) < 0.005
+    assert np.linalg.norm(tip[:3, 3] + TCP_OFFSET * tip[:3, 2] - used[:3, 3]) < 0.005
 
 
 def test_rank_prefers_grasps_near_the_centre_of_mass():

@@ -14,14 +14,18 @@ from scenegrasp.api.server import loopback_server
 from scenegrasp.core.checkpoint import WEIGHTS_DIR
 from scenegrasp.core.geometry import is_rigid, quat_xyzw
 from scenegrasp.core.hand import MAX_OPENING
+from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
 
 pytestmark = pytest.mark.skipif(not (WEIGHTS_DIR / "gqcnn_top.pt").exists()
                                 or not (WEIGHTS_DIR / "completion.pt").exists(), reason="weights not shipped")
 
 
 @pytest.fixture(scope="module")
-def server():
-    with loopback_server(timeout_s=180) as running:
+def server(tmp_path_factory):
+    """A server whose default cell is the simulator's (`serve --cell`), as the test frames are taken in it."""
+    cell_file = tmp_path_factory.mktemp("cell") / "sim_cell.json"
+    cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
+    with loopback_server(timeout_s=180, cell_file=str(cell_file)) as running:
         yield running
 
 
@@ -96,6 +100,36 @@ def test_http_plan_answers_the_wire_contract(server, frame, method):
         assert o["point_count"] > 0 and np.all(np.array(o["bounds_min_m"]) <= np.array(o["bounds_max_m"]))
 
 
+def test_robot_base_frame_with_no_cell_plans_the_same_grasps(server, frame):
+    """The frame re-expressed in the robot base frame, sent with an empty cell (world = robot base,
+    table estimated, default workspace): the grasps are the simulator-frame ones, moved, within
+    5 mm; the table found is reported."""
+    base_pose = np.linalg.inv(SIM_BASE) @ frame.camera_pose
+    pose = {"position_m": base_pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(base_pose[:3, :3]).tolist()}
+    answer = _post(server, _npy(frame.depth), _body(frame, camera_pose=pose, cell={})).json()
+    sim = _post(server, _npy(frame.depth), _body(frame)).json()
+    assert answer["grasps"] and sim["grasps"]
+    best = SIM_BASE @ np.array(answer["grasps"][0]["matrix"])
+    assert np.linalg.norm(best[:3, 3] - np.array(sim["grasps"][0]["matrix"])[:3, 3]) < 0.03
+    d = answer["diagnostics"]
+    assert d["table"]["source"] == "auto" and d["table"]["tilt_deg"] < 0.5 and abs(d["table"]["plane"][3]) < 0.005
+    assert sim["diagnostics"]["table"]["source"] == "height" and d["empty_stage"] == ""
+
+
+def test_millimetres_and_a_flipped_camera_are_named(server, frame):
+    r = _post(server, _npy(frame.depth * 1000), _body(frame))
+    assert r.status_code == 422 and r.json()["error"]["field"] == "depth" and "millimetres" in r.json()["error"]["message"]
+    flipped = frame.camera_pose @ np.diag([1.0, -1.0, -1.0, 1.0])
+    pose = {"position_m": flipped[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(flipped[:3, :3]).tolist()}
+    r = _post(server, _npy(frame.depth), _body(frame, camera_pose=pose, cell={"robot_base": {
+        "position_m": SIM_BASE[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(SIM_BASE[:3, :3]).tolist()}}))
+    assert r.status_code == 422 and r.json()["error"]["field"] == "request.camera_pose", r.text
+    r = _post(server, _npy(frame.depth), _body(frame, cell={"table": {"height_m": 5.0}}))
+    assert r.status_code == 422 and r.json()["error"]["field"] == "request.cell.table"
+    r = _post(server, _npy(frame.depth), _body(frame, cell={"workspace": {"min_m": [0, 0, 0], "max_m": [1, -1, 1]}}))
+    assert r.status_code == 422 and r.json()["error"]["field"] == "request.cell.workspace.max_m"
+
+
 def test_v1_plan_stays_readable(server, frame):
     """POST /v1/plan takes the v1 request and answers the v1 names, the same grasps as /v2/plan."""
     K = frame.K
@@ -111,6 +145,8 @@ def test_v1_plan_stays_readable(server, frame):
     assert [o["points"] for o in old["objects"]] == [o["point_count"] for o in new["objects"]]
     bad = _post(server, _npy(frame.depth), v1 | {"camera_pose": np.eye(3).tolist()}, "v1")
     assert bad.status_code == 422 and bad.json()["error"]["field"] == "request.camera_pose"
+    bad = _post(server, _npy(frame.depth), v1 | {"intrinsics": {"fx": 570, "fy": 570, "cx": 900, "cy": 240}}, "v1")
+    assert bad.status_code == 422 and bad.json()["error"]["field"] == "request.intrinsics.cx"  # the v1 name
 
 
 def test_png_millimetres_give_the_same_answer(server, frame):

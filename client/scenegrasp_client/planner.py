@@ -40,6 +40,7 @@ class PlanAnswer:
     timings_ms: dict[str, float] = field(default_factory=dict)
     model: dict[str, str] = field(default_factory=dict)
     request_id: str = ""
+    diagnostics: dict = field(default_factory=dict)
 
 
 class PlannerError(RuntimeError):
@@ -51,6 +52,37 @@ class PlannerError(RuntimeError):
 def _pose_json(matrix: np.ndarray) -> dict:
     """(4, 4) rigid transform -> the wire's Pose: position_m and orientation_xyzw."""
     return {"position_m": matrix[:3, 3].tolist(), "orientation_xyzw": Rotation.from_matrix(matrix[:3, :3]).as_quat().tolist()}
+
+
+def _pose_message(pose: dict):
+    from scenegrasp_client._proto import planner_pb2 as pb
+
+    (x, y, z), (qx, qy, qz, qw) = pose["position_m"], pose["orientation_xyzw"]
+    return pb.Pose(position_m=pb.Vector3(x=x, y=y, z=z), orientation_xyzw=pb.Quaternion(x=qx, y=qy, z=qz, w=qw))
+
+
+def _cell_message(cell: dict):
+    """The JSON form of a cell -> the proto's Cell."""
+    from scenegrasp_client._proto import planner_pb2 as pb
+
+    out = pb.Cell(robot=pb.Robot.Value(f"ROBOT_{cell.get('robot', 'panda').upper()}"))
+    if cell.get("robot_base"):
+        out.robot_base.CopyFrom(_pose_message(cell["robot_base"]))
+    table = cell.get("table", "auto")
+    if table == "auto":
+        out.table_auto = True
+    elif "height_m" in table:
+        out.table_height_m = table["height_m"]
+    else:
+        a, b, c, d = table["plane"]
+        out.table_plane.CopyFrom(pb.Plane(a=a, b=b, c=c, d=d))
+    if cell.get("workspace"):
+        w = cell["workspace"]
+        out.workspace.min_m.CopyFrom(pb.Vector3(**dict(zip("xyz", w["min_m"]))))
+        out.workspace.max_m.CopyFrom(pb.Vector3(**dict(zip("xyz", w["max_m"]))))
+        if w.get("pose"):
+            out.workspace.pose.CopyFrom(_pose_message(w["pose"]))
+    return out
 
 
 def _xyz(v) -> list[float]:
@@ -80,14 +112,21 @@ class PlannerClient:
             raise ValueError(f"url {url!r}: use http://HOST:PORT or grpc://HOST:PORT")
 
     def plan(self, depth: np.ndarray, K: np.ndarray, camera_pose: np.ndarray, method: str = "stg",
-             max_grasps: int = 10, seed: int = 0, sag_network: str = "all") -> PlanAnswer:
+             max_grasps: int = 10, seed: int = 0, sag_network: str = "all", cell: dict | None = None,
+             sag_model: str | None = None) -> PlanAnswer:
+        """Ranked grasps for one depth frame. ``cell``: the JSON form of the request's cell
+        (docs/conventions.md), None for the server's. ``sag_model``: the v1 name of ``sag_network``."""
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         K, camera_pose = np.asarray(K, float), np.asarray(camera_pose, float)
+        if camera_pose.shape != (4, 4) or not np.allclose(camera_pose[:3, :3] @ camera_pose[:3, :3].T, np.eye(3), atol=1e-4) \
+                or not np.allclose(camera_pose[3], [0, 0, 0, 1]) or np.linalg.det(camera_pose[:3, :3]) < 0:
+            raise ValueError("camera_pose must be a (4, 4) rigid camera-to-world transform")
+        sag_network = sag_model or sag_network
         if self._stub is not None:
-            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_network)
-        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_network)
+            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell)
+        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell)
 
-    def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_network) -> PlanAnswer:
+    def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell) -> PlanAnswer:
         import requests
 
         buf = io.BytesIO()
@@ -95,6 +134,8 @@ class PlannerClient:
         body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
                 "camera_pose": _pose_json(camera_pose), "method": method, "max_grasps": max_grasps,
                 "options": {"seed": seed, "sag_network": sag_network, "timeout_s": self.timeout_s}}
+        if cell is not None:
+            body["cell"] = cell
         r = requests.post(f"{self.url}/v2/plan", files={"depth": ("depth.npy", buf.getvalue(), "application/octet-stream")},
                           data={"request": json.dumps(body)}, timeout=self.timeout_s + 5)
         if r.status_code != 200:
@@ -104,23 +145,23 @@ class PlannerClient:
                 err = {"field": "", "message": r.text[:200]}
             raise PlannerError(str(r.status_code), err.get("field", ""), err.get("message", ""))
         a = r.json()
-        return PlanAnswer(_grasps(a["grasps"]), a["objects"], a["timings_ms"], a["model"], a.get("request_id", ""))
+        return PlanAnswer(_grasps(a["grasps"]), a["objects"], a["timings_ms"], a["model"], a.get("request_id", ""),
+                          a["diagnostics"])
 
-    def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_network) -> PlanAnswer:
+    def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell) -> PlanAnswer:
         import grpc
+        from google.protobuf.json_format import MessageToDict
 
         from scenegrasp_client._proto import planner_pb2 as pb
 
-        pose = _pose_json(camera_pose)
-        x, y, z, w = pose["orientation_xyzw"]
         request = pb.PlanRequest(
             depth=pb.DepthImage(width_px=depth.shape[1], height_px=depth.shape[0], encoding=pb.DEPTH_ENCODING_FLOAT32_M,
                                 data=depth.astype("<f4").tobytes()),
             intrinsics=pb.Intrinsics(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2]),
-            camera_pose=pb.Pose(position_m=pb.Vector3(x=pose["position_m"][0], y=pose["position_m"][1], z=pose["position_m"][2]),
-                                orientation_xyzw=pb.Quaternion(x=x, y=y, z=z, w=w)),
+            camera_pose=_pose_message(_pose_json(camera_pose)),
             method=pb.Method.Value(f"METHOD_{method.upper()}"), max_grasps=max_grasps,
-            options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}")))
+            options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}")),
+            cell=_cell_message(cell) if cell is not None else None)
         try:
             a = self._stub.Plan(request, timeout=self.timeout_s)
         except grpc.RpcError as exc:
@@ -129,7 +170,9 @@ class PlannerClient:
                   for g in a.grasps]
         objects = [{"id": o.id, "point_count": o.point_count, "centroid_m": _xyz(o.centroid_m), "bounds_min_m": _xyz(o.bounds_min_m),
                     "bounds_max_m": _xyz(o.bounds_max_m)} for o in a.objects]
-        return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id)
+        diagnostics = MessageToDict(a.diagnostics, preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
+        diagnostics["table"]["plane"] = [diagnostics["table"]["plane"].get(k, 0.0) for k in "abcd"]  # as over HTTP
+        return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id, diagnostics)
 
     def close(self) -> None:
         if self._stub is not None:

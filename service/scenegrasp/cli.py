@@ -22,12 +22,15 @@ def _floats(text: str) -> list[float]:
 
 
 def cmd_scene(args) -> int:
+    from dataclasses import replace
+
     import numpy as np
 
-    from scenegrasp.core.camera import KINECT
+    from scenegrasp.core.geometry import invert
     from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.cell import SIM_BASE
     from scenegrasp.sim.objects import load_objects
-    from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
+    from scenegrasp.sim.scenes import CAMERAS, capture, clutter_scene, single_object_scene
 
     objects = load_objects(args.objects)
     if not objects:
@@ -37,8 +40,13 @@ def cmd_scene(args) -> int:
     else:
         world = single_object_scene(objects[0], args.orientation)
     with DepthRenderer(world) as renderer:
-        frame = capture(world, renderer, real_camera_pose(args.angle), KINECT, np.random.default_rng(args.seed),
-                        sensor=args.sensor)
+        intrinsics, model = CAMERAS[args.camera]
+        frame = capture(world, renderer, real_camera_pose(args.angle), intrinsics, np.random.default_rng(args.seed),
+                        sensor="none" if args.sensor == "none" else model)
+    if args.world_frame == "base":  # as a robot controller would send it: the robot base frame, no cell
+        to_base = invert(SIM_BASE)
+        frame = replace(frame, camera_pose=to_base @ frame.camera_pose, cell=None,
+                        gt=frame.gt | {"object_poses": to_base @ frame.gt["object_poses"]})
     frame.save(args.out)
     print(f"wrote {args.out}: {len(frame.gt['object_names'])} object(s) "
           f"({', '.join(frame.gt['object_names'])}), camera at {args.angle} deg")
@@ -52,6 +60,13 @@ def cmd_bench(args) -> int:
         if not args.out:
             raise ValueError("bench segmentation needs --out")
         print(json.dumps(run(args.objects or "val", args.scenes, Path(args.out), args.seed), indent=1))
+        return 0
+    if args.protocol == "table":
+        from scenegrasp.bench.table import run as run_table
+
+        if not args.out:
+            raise ValueError("bench table needs --out")
+        print(json.dumps(run_table(args.objects or "dev", "dev-clutter", args.scenes, Path(args.out), args.camera, args.seed), indent=1))
         return 0
     if args.protocol == "latency":
         from scenegrasp.bench.latency import run_latency
@@ -94,11 +109,13 @@ def cmd_bench(args) -> int:
     for name in args.planner.split(","):
         planner = make_planner(name, objects, args.seed)
         if kind == "single":
-            trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view)
+            trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view, args.world_frame, args.camera)
         else:
-            trials = harness.run_clutter(planner, objects, args.scenes, args.seed, args.mode, args.angles[0], on_view)
+            trials = harness.run_clutter(planner, objects, args.scenes, args.seed, args.mode, args.angles[0], on_view,
+                                         args.world_frame, args.camera)
         all_trials = [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
-    meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations}
+    meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
+            "world_frame": args.world_frame, "camera": args.camera}
     if kind == "single":
         result = report.write_single(out, all_trials, meta)
     else:
@@ -179,26 +196,32 @@ def cmd_eval(args) -> int:
 
 
 def cmd_serve(args) -> int:
+    from scenegrasp.api.schemas import read_cell_file
     from scenegrasp.api.server import serve
 
-    serve(args.http_port, args.grpc_port, args.device, args.host)
+    serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None)
     return 0
 
 
 def cmd_plan(args) -> int:
+    import numpy as np
 
+    from scenegrasp.api.schemas import read_cell_file
     from scenegrasp.api.service import resolve_device
     from scenegrasp.core.frame import Frame
     from scenegrasp.core.pipeline import GraspPipeline
 
     frame = Frame.load(args.frame)
+    cell = read_cell_file(args.cell) if args.cell else None  # else the frame's own cell, else the default
     pipeline = GraspPipeline(resolve_device(args.device), check_reach=not args.no_reach)
-    result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_network)
+    result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_network, cell=cell)
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
     else:
-        print(f"{len(result.objects)} object(s), {len(result.grasps)} grasp(s) by {args.method}; "
-              f"timings (ms): {', '.join(f'{k} {v:.0f}' for k, v in result.timings_ms.items())}")
+        d = result.diagnostics
+        print(f"{len(result.objects)} object(s), {len(result.grasps)} grasp(s) by {args.method}"
+              f"{'; emptied at ' + d['empty_stage'] if d['empty_stage'] else ''}; table {d['table']['source']} "
+              f"{np.round(d['table']['plane'], 4).tolist()}; timings (ms): {', '.join(f'{k} {v:.0f}' for k, v in result.timings_ms.items())}")
         for g in result.grasps:
             x, y, z = g.pose[:3, 3]
             ax, ay, az = g.pose[:3, 2]
@@ -226,15 +249,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--orientation", type=float, default=0.0, help="object yaw, deg (single scenes)")
     p.add_argument("--clutter", action="store_true", help="drop every object of SPEC from a box")
     p.add_argument("--mode", default="box", choices=["box", "pile", "packed"], help="clutter procedure")
-    p.add_argument("--sensor", default="kinect", choices=["kinect", "none"], help="depth sensor model")
+    p.add_argument("--sensor", default="model", choices=["model", "kinect", "none"],
+                   help="the camera's own noise model (model; kinect: its old name), or clean depth (none)")
+    p.add_argument("--camera", default="kinect", choices=["kinect", "d435", "d435-hd"], help="the real camera")
+    p.add_argument("--world-frame", default="sim", choices=["sim", "base"],
+                   help="sim: the simulator's frame, with its cell in the file; base: the robot base frame, no cell")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_scene)
 
     p = sub.add_parser("bench", help="measure planners in the simulated experiment")
-    p.add_argument("protocol", choices=["single", "clutter", "latency", "segmentation"],
+    p.add_argument("protocol", choices=["single", "clutter", "latency", "segmentation", "table"],
                    help="single / clutter: the paper's experiments; latency: the service's request latency over HTTP; "
-                        "segmentation: perception's regions against the true objects in clutter (objects default: val)")
+                        "segmentation: perception's regions against the true objects in clutter (objects default: val); "
+                        "table: the estimated table against the true one in other world frames (objects default: dev)")
     p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top")
     p.add_argument("--objects", help="object SPEC")
     p.add_argument("--angles", type=_floats, default=None,
@@ -243,6 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenes", type=int, default=10, help="clutter scenes")
     p.add_argument("--mode", default="box", choices=["box", "pile", "packed"], help="clutter protocol")
     p.add_argument("--views", type=int, default=4, help="example views to draw per planner")
+    p.add_argument("--world-frame", default="sim", choices=["sim", "base", "random"],
+                   help="the frame the planner is told of each frame in: the simulator's own (and its cell), the robot base "
+                        "frame (table estimated), or a random rigid transform per trial (table estimated)")
+    p.add_argument("--camera", default="kinect", choices=["kinect", "d435", "d435-hd"],
+                   help="the real camera's model: Kinect 360 (640x480), RealSense D435 at 848x480 or 1280x720")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="folder for results.json, report.md and PNGs (latency: latency.json)")
     p.add_argument("--url", default=None, help="latency: a running service (default: start one on loopback)")
@@ -264,6 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grpc-port", type=int, default=50051)
     p.add_argument("--host", default="0.0.0.0")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
+                                  "default: the world is the robot base frame, the table estimated)")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("plan", help="plan grasps for one frame file")
@@ -274,13 +309,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-grasps", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
-    p.add_argument("--no-reach", action="store_true", help="skip the Panda reachability check")
+    p.add_argument("--no-reach", action="store_true", help="skip the arm's reachability check")
+    p.add_argument("--cell", help="JSON file of the cell (the request's `cell`); default: the frame's own, else the robot base frame")
     p.add_argument("--json", action="store_true", help="print the wire contract's JSON answer")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("datagen", help="synthesize training data for a network")
     p.add_argument("network", choices=["gqcnn", "completion"])
-    p.add_argument("--objects", default="train", help="object SPEC (train objects only: OBJECTS.md)")
+    p.add_argument("--objects", default="train", help="object SPEC (train objects only: docs/objects.md)")
     p.add_argument("--views", default="top", choices=["top", "all"], help="near-top views or the whole upper hemisphere")
     p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 30)")
     p.add_argument("--limit", type=int, default=0, help="use only the first N objects (0: all)")

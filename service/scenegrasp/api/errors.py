@@ -2,6 +2,8 @@
 with its metrics label, HTTP status and gRPC status code.
 
     RequestError (the caller's input)      invalid      422 (413 when too large)  INVALID_ARGUMENT
+    PlanInputError (a frame that cannot    invalid      422                       INVALID_ARGUMENT
+      be placed in its cell, core/cell.py)
     NotReady (models still loading)        unavailable  503                       UNAVAILABLE
     FileNotFoundError (a network missing)  unavailable  503                       UNAVAILABLE
     TimeoutError (past the deadline)       timeout      504                       DEADLINE_EXCEEDED
@@ -13,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from scenegrasp.api.schemas import RequestError, TooLarge
+from scenegrasp.core.cell import PlanInputError
 
 
 class NotReady(Exception):
@@ -32,6 +35,8 @@ class Outcome:
 def outcome_of(exc: BaseException, request_id: str) -> Outcome:
     if isinstance(exc, RequestError):
         return Outcome("invalid", 413 if isinstance(exc, TooLarge) else 422, "INVALID_ARGUMENT", exc.field, exc.message)
+    if isinstance(exc, PlanInputError):
+        return Outcome("invalid", 422, "INVALID_ARGUMENT", f"request.{exc.field}", exc.message)
     if isinstance(exc, NotReady):
         return Outcome("unavailable", 503, "UNAVAILABLE", "", str(exc))
     if isinstance(exc, FileNotFoundError):

@@ -33,6 +33,7 @@ METHODS = {planner_pb2.METHOD_UNSPECIFIED: "stg", planner_pb2.METHOD_BASELINE: "
            planner_pb2.METHOD_STG: "stg", planner_pb2.METHOD_SAG: "sag"}
 NETWORKS = {planner_pb2.GRASP_NETWORK_UNSPECIFIED: "all", planner_pb2.GRASP_NETWORK_ALL: "all",
             planner_pb2.GRASP_NETWORK_TOP: "top"}
+ROBOTS = {planner_pb2.ROBOT_UNSPECIFIED: "panda", planner_pb2.ROBOT_PANDA: "panda", planner_pb2.ROBOT_FR3: "fr3"}
 VIEW_KINDS = {"input": planner_pb2.VIEW_KIND_INPUT, "top": planner_pb2.VIEW_KIND_TOP, "side": planner_pb2.VIEW_KIND_SIDE}
 
 
@@ -57,16 +58,39 @@ def _vector(v) -> list[float]:
     return [v.x, v.y, v.z]
 
 
+def _pose(pose: planner_pb2.Pose) -> dict:
+    q = pose.orientation_xyzw
+    return {"position_m": _vector(pose.position_m), "orientation_xyzw": [q.x, q.y, q.z, q.w]}
+
+
+def _cell(cell: planner_pb2.Cell) -> dict:
+    """The Cell message as the JSON of the HTTP request's ``cell``."""
+    out: dict = {"robot": _enum(ROBOTS, cell.robot, "cell.robot")}
+    if cell.HasField("robot_base"):
+        out["robot_base"] = _pose(cell.robot_base)
+    kind = cell.WhichOneof("table")
+    if kind == "table_height_m":
+        out["table"] = {"height_m": cell.table_height_m}
+    elif kind == "table_plane":
+        p = cell.table_plane
+        out["table"] = {"plane": [p.a, p.b, p.c, p.d]}
+    if cell.HasField("workspace"):
+        w = cell.workspace
+        out["workspace"] = {"min_m": _vector(w.min_m), "max_m": _vector(w.max_m)}
+        if w.HasField("pose"):
+            out["workspace"]["pose"] = _pose(w.pose)
+    return out
+
+
 def _request_model(req: planner_pb2.PlanRequest) -> PlanRequestModel:
     """The protobuf request as the same validated model as HTTP's; fields named as in the proto."""
-    pose = req.camera_pose
     body = {"intrinsics": {"fx_px": req.intrinsics.fx_px, "fy_px": req.intrinsics.fy_px,
                            "cx_px": req.intrinsics.cx_px, "cy_px": req.intrinsics.cy_px},
-            "camera_pose": {"position_m": _vector(pose.position_m),
-                            "orientation_xyzw": [pose.orientation_xyzw.x, pose.orientation_xyzw.y,
-                                                 pose.orientation_xyzw.z, pose.orientation_xyzw.w]},
+            "camera_pose": _pose(req.camera_pose),
             "method": _enum(METHODS, req.method, "method"), "max_grasps": req.max_grasps or 10,
             "options": {"seed": req.options.seed, "sag_network": _enum(NETWORKS, req.options.sag_network, "options.sag_network")}}
+    if req.HasField("cell"):
+        body["cell"] = _cell(req.cell)
     try:
         return parse_request_json(json.dumps(body))
     except RequestError as exc:
@@ -88,8 +112,16 @@ def _response(answer: dict) -> planner_pb2.PlanResponse:
     objects = [planner_pb2.ObjectFound(id=o["id"], point_count=o["point_count"], centroid_m=vector(o["centroid_m"]),
                                        bounds_min_m=vector(o["bounds_min_m"]), bounds_max_m=vector(o["bounds_max_m"]))
                for o in answer["objects"]]
+    d = answer["diagnostics"]
+    a, b, c, dd = d["table"]["plane"]
+    table = planner_pb2.TableFound(plane=planner_pb2.Plane(a=a, b=b, c=c, d=dd), source=d["table"]["source"],
+                                   inlier_count=d["table"]["inlier_count"], rms_m=d["table"]["rms_m"], tilt_deg=d["table"]["tilt_deg"])
+    diagnostics = planner_pb2.Diagnostics(
+        points_in_workspace=d["points_in_workspace"], points_above_table=d["points_above_table"], table=table,
+        object_count=d["object_count"], candidates_per_view=d["candidates_per_view"],
+        dropped_collision_count=d["dropped_collision_count"], dropped_reach_count=d["dropped_reach_count"], empty_stage=d["empty_stage"])
     return planner_pb2.PlanResponse(grasps=grasps, objects=objects, timings_ms=answer["timings_ms"],
-                                    model=answer["model"], request_id=answer["request_id"])
+                                    model=answer["model"], request_id=answer["request_id"], diagnostics=diagnostics)
 
 
 class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
@@ -108,7 +140,8 @@ class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
             if outcome.logged:
                 log.exception("plan failed", extra={"fields": {"request_id": request_id}})
             self.service.observe("grpc", method, outcome.label, time.perf_counter() - t0)
-            message = f"{outcome.field}: {outcome.message}" if outcome.field and outcome.label == "invalid" else outcome.message
+            field = outcome.field.removeprefix("request.")  # gRPC names fields as the proto does
+            message = f"{field}: {outcome.message}" if field and outcome.label == "invalid" else outcome.message
             context.abort(getattr(grpc.StatusCode, outcome.grpc_code), message)
         self.service.observe("grpc", method, "ok", time.perf_counter() - t0)
         return _response(answer)

@@ -21,9 +21,9 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from prometheus_client import generate_latest
 
 from scenegrasp.api.errors import outcome_of
-from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, decode_depth, parse_request_json
+from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, TooLarge, decode_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
-from scenegrasp.api.v1 import answer_to_v1, request_from_v1
+from scenegrasp.api.v1 import answer_to_v1, field_to_v1, request_from_v1
 
 log = logging.getLogger("scenegrasp.http")
 
@@ -40,7 +40,10 @@ def create_app(service: PlannerService) -> FastAPI:
     async def limit_upload(request: Request, call_next):
         length = request.headers.get("content-length")
         if length and length.isdigit() and int(length) > MAX_UPLOAD_BYTES + 1024 * 1024:
-            return _error(413, "depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}", request.headers.get("x-request-id", ""))
+            request_id = request.headers.get("x-request-id", "")
+            outcome = outcome_of(TooLarge("depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}"), request_id)
+            service.observe("http", "unknown", outcome.label, 0.0)
+            return _error(outcome.http_status, outcome.field, outcome.message, request_id)
         return await call_next(request)
 
     @app.get("/healthz")
@@ -57,9 +60,11 @@ def create_app(service: PlannerService) -> FastAPI:
     async def metrics():
         return PlainTextResponse(generate_latest(service.registry), media_type="text/plain; version=0.0.4")
 
-    async def run_plan(http_request: Request, depth: UploadFile, request: str, read_request, write_answer) -> JSONResponse:
+    async def run_plan(http_request: Request, depth: UploadFile, request: str, read_request, write_answer,
+                       name_field=lambda field: field) -> JSONResponse:
         """One plan request through ``read_request`` (the JSON part -> PlanRequestModel) and
-        ``write_answer`` (the answer dict -> the JSON sent), its failures through errors.outcome_of."""
+        ``write_answer`` (the answer dict -> the JSON sent), its failures through errors.outcome_of
+        with the field named by ``name_field``."""
         request_id = http_request.headers.get("x-request-id") or uuid.uuid4().hex[:16]
         t0 = time.perf_counter()
         method = "unknown"
@@ -74,7 +79,7 @@ def create_app(service: PlannerService) -> FastAPI:
             if outcome.logged:
                 log.exception("plan failed", extra={"fields": {"request_id": request_id}})
             service.observe("http", method, outcome.label, time.perf_counter() - t0)
-            return _error(outcome.http_status, outcome.field, outcome.message, request_id)
+            return _error(outcome.http_status, name_field(outcome.field), outcome.message, request_id)
         service.observe("http", method, "ok", time.perf_counter() - t0)
         return JSONResponse(write_answer(answer), headers={"x-request-id": request_id})
 
@@ -88,6 +93,6 @@ def create_app(service: PlannerService) -> FastAPI:
     async def plan_v1(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
                       request: str = Form(..., description="JSON of the v1 request (api/v1.py)")):
         """The v1 contract, kept readable: the v1 request in, the v1 names out."""
-        return await run_plan(http_request, depth, request, request_from_v1, answer_to_v1)
+        return await run_plan(http_request, depth, request, request_from_v1, answer_to_v1, field_to_v1)
 
     return app

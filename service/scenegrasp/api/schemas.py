@@ -18,7 +18,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.core.frame import Frame
+from scenegrasp.core.cell import Box, Cell
+from scenegrasp.core.frame import Frame, depth_unit_problem
 from scenegrasp.core.geometry import make_pose, quat_xyzw
 
 MAX_UPLOAD_BYTES = 64 * 1024 * 1024
@@ -81,6 +82,80 @@ class OptionsModel(BaseModel):
     timeout_s: float = Field(60.0, gt=0, le=600, description="answer 504 after this long")
 
 
+def _rigid_pose(pose: PoseModel | None) -> np.ndarray:
+    return np.eye(4) if pose is None else pose.matrix()
+
+
+class TableHeightModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    height_m: float = Field(allow_inf_nan=False, description="the table top is the plane z = height_m in the world")
+
+
+class TablePlaneModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    plane: list[float] = Field(min_length=4, max_length=4, description="[a, b, c, d]: a x + b y + c z + d = 0 in the world, (a, b, c) up")
+
+    @field_validator("plane")
+    @classmethod
+    def _normal(cls, value: list[float]) -> list[float]:
+        if not np.all(np.isfinite(value)) or np.linalg.norm(value[:3]) < 1e-6:
+            raise ValueError("must be finite with a non-zero normal (a, b, c)")
+        return value
+
+
+class WorkspaceModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    min_m: list[float] = Field(min_length=3, max_length=3, description="the box's low corner, m")
+    max_m: list[float] = Field(min_length=3, max_length=3, description="the box's high corner, m")
+    pose: PoseModel | None = Field(None, description="box to world (unset: the box is axis-aligned in the world)")
+
+    @field_validator("max_m")
+    @classmethod
+    def _ordered(cls, value: list[float], info) -> list[float]:
+        low = info.data.get("min_m")
+        if not np.all(np.isfinite(value)) or (low is not None and not np.all(np.asarray(low) < np.asarray(value))):
+            raise ValueError("must be finite and above min_m on every axis")
+        return value
+
+
+class CellModel(BaseModel):
+    """The cell a plan is made in (core/cell.py); every part optional."""
+
+    model_config = ConfigDict(extra="forbid")
+    robot_base: PoseModel | None = Field(None, description="robot base to world (unset: the world is the robot base frame)")
+    table: Literal["auto"] | TableHeightModel | TablePlaneModel = Field("auto", description="auto (estimated from the depth), a height or a plane")
+    workspace: WorkspaceModel | None = Field(None, description="the box holding the objects (unset: the default box in front of the robot base)")
+    robot: Literal["panda", "fr3"] = "panda"
+
+    @field_validator("table", mode="before")
+    @classmethod
+    def _table_kind(cls, value):
+        """Which of the three forms ``value`` is, so that an error names the form, not every union member."""
+        if value == "auto":
+            return value
+        if isinstance(value, dict) and set(value) == {"height_m"}:
+            return TableHeightModel.model_validate(value)
+        if isinstance(value, dict) and set(value) == {"plane"}:
+            return TablePlaneModel.model_validate(value)
+        raise ValueError('must be "auto", {"height_m": z} or {"plane": [a, b, c, d]}')
+
+    def to_cell(self) -> Cell:
+        table = self.table if isinstance(self.table, str) else (
+            self.table.height_m if isinstance(self.table, TableHeightModel) else tuple(self.table.plane))
+        workspace = None if self.workspace is None else Box(_rigid_pose(self.workspace.pose), np.asarray(self.workspace.min_m, float),
+                                                            np.asarray(self.workspace.max_m, float))
+        return Cell(_rigid_pose(self.robot_base), table, workspace, self.robot)
+
+
+def read_cell_file(path: str) -> Cell:
+    """A cell file (the JSON of the request's ``cell``) -> Cell; RequestError names what is wrong."""
+    try:
+        text = open(path).read()
+    except OSError as exc:
+        raise RequestError("cell", f"cannot read {path}: {exc}") from None
+    return parse_request_json(text, CellModel, "cell").to_cell()
+
+
 class PlanRequestModel(BaseModel):
     """The ``request`` part of POST /v2/plan; the same names as proto/scenegrasp/v2/planner.proto."""
 
@@ -90,16 +165,18 @@ class PlanRequestModel(BaseModel):
     method: Literal["baseline", "stg", "sag"] = "stg"
     max_grasps: int = Field(10, ge=1, le=100)
     options: OptionsModel = OptionsModel()
+    cell: CellModel | None = Field(None, description="the cell (unset: the server's, by default the world is the robot base frame)")
 
 
-def parse_request_json(text: str | bytes, model: type[BaseModel] = PlanRequestModel) -> BaseModel:
-    """The ``request`` part: JSON -> ``model``, or RequestError naming the first bad field."""
+def parse_request_json(text: str | bytes, model: type[BaseModel] = PlanRequestModel, prefix: str = "request") -> BaseModel:
+    """The ``request`` part: JSON -> ``model``, or RequestError naming the first bad field (under
+    ``prefix``; the names pydantic gives union members, such as ``TableHeightModel``, left out)."""
     try:
         return model.model_validate_json(text)
     except ValidationError as exc:
         err = exc.errors()[0]
-        field = ".".join(["request", *[str(p) for p in err["loc"]]]) if err["loc"] else "request"
-        raise RequestError(field, err["msg"]) from None
+        names = [str(p) for p in err["loc"] if not (isinstance(p, str) and ("[" in p or p[:1].isupper()))]
+        raise RequestError(".".join([prefix, *names]), err["msg"]) from None
 
 
 def decode_depth(data: bytes) -> np.ndarray:
@@ -141,6 +218,8 @@ def check_depth(depth: np.ndarray) -> np.ndarray:
         raise RequestError("depth", "holds negative values")
     if not (depth > 0).any():
         raise RequestError("depth", "has no valid reading (all 0 or NaN)")
+    if problem := depth_unit_problem(depth):
+        raise RequestError("depth", problem)
     return depth
 
 
@@ -153,4 +232,5 @@ def make_frame(depth: np.ndarray, request: PlanRequestModel) -> Frame:
     if not 0 <= intr.cy_px <= h:
         raise RequestError("request.intrinsics.cy_px", f"{intr.cy_px} is outside the image height {h}")
     K = np.array([[intr.fx_px, 0, intr.cx_px], [0, intr.fy_px, intr.cy_px], [0, 0, 1.0]])
-    return Frame(depth=depth, K=K, camera_pose=request.camera_pose.matrix())
+    return Frame(depth=depth, K=K, camera_pose=request.camera_pose.matrix(),
+                 cell=request.cell.to_cell() if request.cell is not None else None)

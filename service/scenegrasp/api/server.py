@@ -24,6 +24,7 @@ import uvicorn
 from scenegrasp.api.grpc_server import SERVICE_NAME, start_grpc
 from scenegrasp.api.http import create_app
 from scenegrasp.api.service import JsonFormatter, PlannerService
+from scenegrasp.core.cell import Cell
 
 
 def configure_logging() -> None:
@@ -34,12 +35,14 @@ def configure_logging() -> None:
     root.setLevel(logging.INFO)
 
 
-def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0") -> None:
+def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0",
+          cell: Cell | None = None) -> None:
+    """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default: ``Cell()``)."""
     from grpc_health.v1 import health_pb2
 
     configure_logging()
     log = logging.getLogger("scenegrasp.server")
-    service = PlannerService(device)
+    service = PlannerService(device, cell=cell)
     grpc_server, health_servicer = start_grpc(service, grpc_port, "[::]" if host in ("0.0.0.0", "::") else host)
 
     def mark_serving() -> None:
@@ -58,9 +61,10 @@ def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", h
 
 
 @contextlib.contextmanager
-def loopback_server(timeout_s: float = 300, device: str = "cpu") -> Iterator[dict]:
+def loopback_server(timeout_s: float = 300, device: str = "cpu", cell_file: str | None = None) -> Iterator[dict]:
     """A `scenegrasp serve` subprocess on free loopback ports, for tests and benchmarks: yields
-    {"url": HTTP base URL, "grpc": gRPC target, "proc": the process} once /readyz answers 200,
+    {"url": HTTP base URL, "grpc": gRPC target, "proc": the process} once /readyz answers 200
+    (``cell_file``: the server's default cell, `serve --cell`),
     and stops it on exit (SIGTERM, then kill after 20 s). Its output goes to a temporary file
     (a pipe nobody reads would block the server once full); the tail is in the error if it
     exits or is not ready within ``timeout_s``."""
@@ -72,7 +76,7 @@ def loopback_server(timeout_s: float = 300, device: str = "cpu") -> Iterator[dic
         ports = [first.getsockname()[1], second.getsockname()[1]]
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1", "--http-port", str(ports[0]),
-                                 "--grpc-port", str(ports[1]), "--device", device],
+                                 "--grpc-port", str(ports[1]), "--device", device] + (["--cell", cell_file] if cell_file else []),
                                 stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
 
         def tail() -> str:  # pread: the server shares the file offset, seeking would move its writes

@@ -22,6 +22,7 @@ from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
 from scenegrasp.api.errors import NotReady
 from scenegrasp.api.schemas import PlanRequestModel, RequestError, make_frame
+from scenegrasp.core.cell import Cell
 
 log = logging.getLogger("scenegrasp.service")
 
@@ -66,7 +67,8 @@ class PlannerService:
 
             t0 = time.perf_counter()
             self.pipeline = GraspPipeline(self.device, **kwargs)
-            self.pipeline.plan(warmup_frame(), "sag" if self.pipeline.completer is not None else "baseline", max_grasps=1)
+            self.pipeline.plan(warmup_frame(), "sag" if self.pipeline.completer is not None else "baseline", max_grasps=1,
+                               cell=Cell())  # the warm-up frame's own cell, whatever the server's default
             self.ready.set()
             log.info("models loaded and warm", extra={"fields": {"device": self.device, "seconds": round(time.perf_counter() - t0, 2),
                                                                   "model": self.pipeline.model}})
@@ -110,7 +112,8 @@ class PlannerService:
 
 
 def warmup_frame():
-    """A Kinect-like frame of a 5 cm box on the table seen at 45 deg (ray cast; no MuJoCo needed)."""
+    """A Kinect-like frame of a 5 cm box on a table 50 cm in front of the robot base, seen from
+    above at 45 deg, in the default cell (ray cast; no MuJoCo needed)."""
     import trimesh
 
     from scenegrasp.core.camera import KINECT, raycast_depth
@@ -118,10 +121,11 @@ def warmup_frame():
     from scenegrasp.core.geometry import camera_on_sphere
     from scenegrasp.core.grasping.analytic import SceneGeometry
 
+    target = np.array([0.5, 0.0, 0.0])
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
-    box.apply_translation([0, 0, 0.025])
+    box.apply_translation(target + [0, 0, 0.025])
     scene = SceneGeometry([box], cast_table=True)
-    pose = camera_on_sphere(np.array([0.0, 0.0, 0.05]), 0.95, np.deg2rad(45.0), 0.0)
+    pose = camera_on_sphere(target, 0.8, np.deg2rad(45.0), np.deg2rad(-90.0))  # from the robot's side
     depth, _ = raycast_depth(scene.raycaster, pose, KINECT)
     return Frame(depth=depth, K=KINECT.K, camera_pose=pose)
 

@@ -69,6 +69,14 @@ def request_from_v1(text: str | bytes) -> PlanRequestModel:
         raise RequestError("request", f"cannot be read as v2: {exc}") from None
 
 
+V1_FIELDS = {"request.intrinsics.cx_px": "request.intrinsics.cx", "request.intrinsics.cy_px": "request.intrinsics.cy"}
+
+
+def field_to_v1(field: str) -> str:
+    """The v1 name of a field a check after the translation named (make_frame's principal point checks)."""
+    return V1_FIELDS.get(field, field)
+
+
 def answer_to_v1(answer: dict) -> dict:
     """A v2 answer dict -> the v1 names."""
     grasps = [{"position": g["pose"]["position_m"], "quaternion_xyzw": g["pose"]["orientation_xyzw"], "matrix": g["matrix"],

@@ -13,18 +13,20 @@ failures; grasp success rate and declutter rate).
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
-import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from scenegrasp.bench.planners import Planner
-from scenegrasp.core.camera import KINECT
+from scenegrasp.core.cell import Cell
+from scenegrasp.core.geometry import invert, make_pose
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
 from scenegrasp.sim.objects import ObjectModel
-from scenegrasp.sim.scenes import PAPER_YAWS_DEG, capture, clutter_scene, place_single
+from scenegrasp.sim.scenes import CAMERAS, PAPER_YAWS_DEG, capture, clutter_scene, place_single
 from scenegrasp.sim.trial import run_trial
 from scenegrasp.sim.world import World
 
@@ -46,15 +48,44 @@ class Trial:
     grasp: dict | None = None
 
 
-def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool) -> tuple[Grasp | None, object, float, float]:
+WORLD_FRAMES = ("sim", "base", "random")
+MAX_SHIFT, TABLE_HEIGHTS, MAX_TILT = 2.0, (-0.5, 1.0), np.deg2rad(5.0)  # m, m, rad: the random world frames
+
+
+def world_change(world_frame: str, rng: np.random.Generator) -> tuple[np.ndarray, Cell]:
+    """(W (4, 4), cell): the frame the planner is told about, x_told = W @ x_sim, and the cell it
+    is told. ``sim``: the simulator's own frame and cell; ``base``: the robot base frame, with no
+    table height (estimated) and the default workspace; ``random``: a random rigid transform (any
+    yaw, up to MAX_SHIFT m sideways, the table at a height in TABLE_HEIGHTS, tilted up to MAX_TILT),
+    the base moved with it, the table estimated."""
+    if world_frame == "sim":
+        return np.eye(4), SIM_CELL
+    if world_frame == "base":
+        return invert(SIM_BASE), Cell()
+    if world_frame != "random":
+        raise ValueError(f"unknown world frame {world_frame!r}: use one of {', '.join(WORLD_FRAMES)}")
+    axis = np.r_[rng.normal(size=2), 0.0]
+    tilt = Rotation.from_rotvec(rng.uniform(0, MAX_TILT) * axis / np.linalg.norm(axis))
+    turn = tilt * Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))
+    shift = np.r_[rng.uniform(-MAX_SHIFT, MAX_SHIFT, 2) / np.sqrt(2), rng.uniform(*TABLE_HEIGHTS)]
+    w = make_pose(turn.as_matrix(), shift)
+    return w, Cell(robot_base=w @ SIM_BASE)
+
+
+def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool,
+             change: tuple[np.ndarray, Cell]) -> tuple[Grasp | None, object, float, float]:
+    """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best grasp in the simulator."""
+    w, cell = change
+    told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not np.array_equal(w, np.eye(4)) else frame
     t0 = time.perf_counter()
-    grasps = planner.plan(frame)
+    grasps = planner.plan(told)
     planning = time.perf_counter() - t0
     if not grasps:
         return None, None, planning, 0.0
+    best = replace(grasps[0], pose=invert(w) @ grasps[0].pose) if told is not frame else grasps[0]
     t1 = time.perf_counter()
-    result = run_trial(world, grasps[0].pose, grasps[0].width, rotate=rotate, remove_on_success=remove)
-    return grasps[0], result, planning, time.perf_counter() - t1
+    result = run_trial(world, best.pose, best.width, rotate=rotate, remove_on_success=remove)
+    return best, result, planning, time.perf_counter() - t1
 
 
 def single_trial_plan(angles: list[float], orientations: int) -> list[tuple[float, float]]:
@@ -67,8 +98,10 @@ def single_trial_plan(angles: list[float], orientations: int) -> list[tuple[floa
 
 
 def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float], orientations: int,
-               seed: int = 0, on_view=None) -> list[Trial]:
-    """Every (object, angle, yaw) trial; ``on_view(trial, frame, grasp)`` sees each executed view."""
+               seed: int = 0, on_view=None, world_frame: str = "sim", camera: str = "kinect") -> list[Trial]:
+    """Every (object, angle, yaw) trial seen by ``camera`` (sim/scenes.CAMERAS), the planner told
+    of it in ``world_frame`` (world_change); ``on_view(trial, frame, grasp)`` sees each executed view."""
+    intrinsics, sensor = CAMERAS[camera]
     trials = []
     pairs = single_trial_plan(angles, orientations)
     bar = tqdm(total=len(objects) * len(pairs), desc=f"single/{planner.name}", unit="trial")
@@ -76,12 +109,13 @@ def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float]
         world = World.build([obj])
         with DepthRenderer(world) as renderer:
             for angle, yaw in pairs:
-                mujoco.mj_resetData(world.model, world.data)
+                world.reset()
                 world.park_hand()
                 place_single(world, 0, np.deg2rad(yaw))
                 rng = np.random.default_rng([seed, k, int(angle), int(yaw)])
-                frame = capture(world, renderer, real_camera_pose(angle), KINECT, rng)
-                grasp, result, planning, wall = _execute(world, planner, frame, rotate=True, remove=False)
+                frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
+                change = world_change(world_frame, np.random.default_rng([seed, k, int(angle), int(yaw), 1]))
+                grasp, result, planning, wall = _execute(world, planner, frame, True, False, change)
                 trial = Trial(planner.name, obj.name, angle, yaw, bool(result and result.success),
                               result.reason if result else "no grasp proposed", planning, wall,
                               grasp=grasp.to_dict() if grasp else None)
@@ -95,8 +129,10 @@ def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float]
 
 
 def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed: int = 0, mode: str = "box",
-                angle: float = 45.0, on_view=None) -> list[Trial]:
-    """Clutter rounds; mode "box" follows the paper, "packed"/"pile" follow VGN (see module doc)."""
+                angle: float = 45.0, on_view=None, world_frame: str = "sim", camera: str = "kinect") -> list[Trial]:
+    """Clutter rounds; mode "box" follows the paper, "packed"/"pile" follow VGN (see module doc);
+    seen by ``camera``, the planner told of each frame in ``world_frame`` (world_change)."""
+    intrinsics, sensor = CAMERAS[camera]
     trials = []
     vgn = mode in ("packed", "pile")
     for s in tqdm(range(scenes), desc=f"clutter-{mode}/{planner.name}", unit="scene"):
@@ -110,8 +146,9 @@ def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed:
                 if not world.present():
                     break
                 rng = np.random.default_rng([seed, s, attempt])
-                frame = capture(world, renderer, real_camera_pose(angle), KINECT, rng)
-                grasp, result, planning, wall = _execute(world, planner, frame, rotate=False, remove=True)
+                frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
+                change = world_change(world_frame, np.random.default_rng([seed, s, attempt, 1]))
+                grasp, result, planning, wall = _execute(world, planner, frame, False, True, change)
                 trial = Trial(planner.name, world.objects[result.object_id].name if result and result.object_id is not None else "",
                               angle, 0.0, bool(result and result.success), result.reason if result else "no grasp proposed",
                               planning, wall, scene=s, attempt=attempt, grasp=grasp.to_dict() if grasp else None)

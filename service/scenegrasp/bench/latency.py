@@ -3,14 +3,13 @@
 Starts `scenegrasp serve` on loopback (or uses ``--url``), then for a single dev object and a
 6-object clutter scene (dev-clutter, the paper's box procedure), both seen by the real camera at
 45 deg, sends ``repeats`` identical requests per method after one warm-up request, one at a time,
-and reports the median wall time per request with the server's per-stage medians.
+through the robot client over HTTP, and reports the median wall time per request with the
+server's per-stage medians.
 """
 
 from __future__ import annotations
 
 import contextlib
-import io
-import json
 import time
 
 import numpy as np
@@ -31,35 +30,36 @@ def _frames() -> dict:
 
 
 def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", "stg", "sag")) -> dict:
-    import requests
-
+    """Median request time per scene and method, in two cells: the simulator's given in the
+    request (table height known), and the robot base frame with no cell at all (the server's
+    default: the table estimated from the depth, the default workspace)."""
     from scenegrasp.api.server import loopback_server
+    from scenegrasp.core.geometry import invert
+    from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
+    from scenegrasp_client import PlannerClient
 
     with contextlib.ExitStack() as stack:
         if url is None:
             url = stack.enter_context(loopback_server())["url"]
+        client = PlannerClient(url, timeout_s=120)
         results = {}
         for scene, frame in _frames().items():
-            buf = io.BytesIO()
-            np.save(buf, frame.depth)
-            K = frame.K
-            for method in methods:
-                body = {"intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
-                        "camera_pose": frame.camera_pose.tolist(), "method": method, "max_grasps": 10}
-                walls, stages = [], {}
-                for k in range(repeats + 1):
-                    t = time.perf_counter()
-                    r = requests.post(f"{url}/v1/plan", files={"depth": ("d.npy", buf.getvalue())},
-                                      data={"request": json.dumps(body)}, timeout=120)
-                    wall = 1000 * (time.perf_counter() - t)
-                    r.raise_for_status()
-                    if k == 0:
-                        continue  # warm-up
-                    walls.append(wall)
-                    for stage, ms in r.json()["timings_ms"].items():
-                        stages.setdefault(stage, []).append(ms)
-                results[f"{scene} {method}"] = {"request_ms_median": round(float(np.median(walls)), 1),
-                                                "request_ms_p90": round(float(np.percentile(walls, 90)), 1),
-                                                "grasps": len(r.json()["grasps"]), "objects": len(r.json()["objects"]),
-                                                **{f"{s}_ms": round(float(np.median(v)), 1) for s, v in stages.items()}}
-        return {"url": url, "repeats": repeats, "results": results}
+            told = {"sim cell": (frame.camera_pose, SIM_CELL.to_dict()), "base frame, no cell": (invert(SIM_BASE) @ frame.camera_pose, None)}
+            for cell_name, (camera_pose, cell) in told.items():
+                for method in methods:
+                    walls, stages = [], {}
+                    for k in range(repeats + 1):
+                        t = time.perf_counter()
+                        answer = client.plan(frame.depth, frame.K, camera_pose, method=method, max_grasps=10, cell=cell)
+                        wall = 1000 * (time.perf_counter() - t)
+                        if k == 0:
+                            continue  # warm-up
+                        walls.append(wall)
+                        for stage, ms in answer.timings_ms.items():
+                            stages.setdefault(stage, []).append(ms)
+                    results[f"{scene} {method}, {cell_name}"] = {
+                        "request_ms_median": round(float(np.median(walls)), 1), "request_ms_p90": round(float(np.percentile(walls, 90)), 1),
+                        "grasps": len(answer.grasps), "objects": len(answer.objects),
+                        **{f"{s}_ms": round(float(np.median(v)), 1) for s, v in stages.items()}}
+        client.close()
+    return results

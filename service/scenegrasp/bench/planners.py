@@ -27,7 +27,8 @@ from scenegrasp.core.frame import Frame
 from scenegrasp.core.grasping.analytic import plan_on_meshes
 from scenegrasp.core.grasping.grasp import Grasp, top_down_pose
 from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass
-from scenegrasp.core.perception import object_points, segment
+from scenegrasp.core.perception import locate, segment
+from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel, load_by_name
 
 
@@ -55,6 +56,8 @@ class OraclePlanner:
         names, poses = frame.gt.get("object_names"), frame.gt.get("object_poses")
         if names is None or poses is None:
             raise ValueError("the oracle needs a simulated frame with gt_object_names and gt_object_poses")
+        if frame.cell is not None and frame.cell is not SIM_CELL:
+            raise ValueError("the oracle plans on the true meshes in the simulator's own frame: use --world-frame sim")
         ids = frame.gt.get("object_ids", np.arange(len(names)))
         meshes = []
         for name, pose in zip(names, poses):
@@ -74,8 +77,8 @@ class NaivePlanner:
     GRASP_BELOW_TOP = 0.02  # m, TCP this far below the object's highest point
 
     def plan(self, frame: Frame) -> list[Grasp]:
-        points, _ = object_points(frame)
-        out = []
+        located = locate(frame, frame.cell or SIM_CELL)
+        points, out = located.points, []
         for rank, region in enumerate(segment(points, frame.camera_pose[:3, 3])):
             pts = points[region]
             xy = pts[:, :2] - pts[:, :2].mean(axis=0)
@@ -85,7 +88,7 @@ class NaivePlanner:
             top = np.percentile(pts[:, 2], 98)
             z = max(top - self.GRASP_BELOW_TOP, hand.FINGERTIP_BEYOND_TCP + 0.004)  # fingertips clear the table
             centre = np.r_[pts[:, :2].mean(axis=0), z]
-            out.append(Grasp(top_down_pose(centre, minor), float(min(extent, hand.MAX_OPENING)),
+            out.append(Grasp(located.cell_pose @ top_down_pose(centre, minor), float(min(extent, hand.MAX_OPENING)),
                              1.0 / (rank + 1), -1, "naive"))
         return out
 
@@ -102,7 +105,8 @@ class PipelinePlanner:
         self.pipeline = GraspPipeline("cpu")
 
     def plan(self, frame: Frame) -> list[Grasp]:
-        return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_network=self.sag_network).grasps
+        return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_network=self.sag_network,
+                                  cell=frame.cell or SIM_CELL).grasps
 
 
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0) -> Planner:

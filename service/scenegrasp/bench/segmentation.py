@@ -67,7 +67,7 @@ def run(spec: str, scenes: int, out: Path, seed: int = 0) -> dict:
         with DepthRenderer(world) as renderer:
             for angle in ANGLES:
                 frame = capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng([seed, s, int(angle)]))
-                points, pixels = object_points(frame)
+                points, pixels = object_points(frame, frame.cell)
                 labels = frame.segmask[pixels[:, 0], pixels[:, 1]]
                 found = {"truth": [np.flatnonzero(labels == k) for k in np.unique(labels) if k > 0]}
                 for name, method in methods.items():
@@ -86,7 +86,7 @@ def run(spec: str, scenes: int, out: Path, seed: int = 0) -> dict:
         with DepthRenderer(world) as renderer:
             for angle in SINGLE_ANGLES:
                 frame = capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng([seed, k, int(angle)]))
-                points, _ = object_points(frame)
+                points, _ = object_points(frame, frame.cell)
                 for method_name, method in methods.items():
                     whole[method_name].append(len(method(points, frame.camera_pose[:3, 3])) == 1)
     metrics = {"objects": spec, "scenes": scenes, "frames": scenes * len(ANGLES), "seed": seed,

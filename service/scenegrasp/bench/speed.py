@@ -103,13 +103,13 @@ def run_policy_speed(model: str, spec: str, scenes: int, repeats: int) -> dict:
         world = clutter_scene(objects, s, "box")
         with DepthRenderer(world) as renderer:
             frame = capture(world, renderer, real_camera_pose(45), KINECT, rng)
-        points, pixels = object_points(frame)
+        points, pixels = object_points(frame, frame.cell)
         regions = segment(points, frame.camera_pose[:3, 3])
         mask = np.zeros(frame.depth.shape, np.int32)
         for k, region in enumerate(regions):
             mask[pixels[region, 0], pixels[region, 1]] = k + 1
         n_objects.append(len(regions))
-        seg_ms.append(_median_ms(lambda: segment(object_points(frame)[0], frame.camera_pose[:3, 3]), repeats))
+        seg_ms.append(_median_ms(lambda: segment(object_points(frame, frame.cell)[0], frame.camera_pose[:3, 3]), repeats))
         policy.plan(frame.depth, frame.intrinsics, frame.camera_pose, mask)  # warm-up
         runs = []
         for _ in range(repeats):

@@ -40,6 +40,9 @@ class Intrinsics:
 
 
 KINECT = Intrinsics(*KINECT_K)
+# Intel RealSense D435 depth streams: 87 x 58 deg field of view, square pixels (f = 424 / tan(43.5 deg) at 848 px)
+D435 = Intrinsics(446.8, 446.8, 423.5, 239.5, 848, 480)
+D435_HD = Intrinsics(674.4, 674.4, 639.5, 359.5, 1280, 720)
 
 
 def backproject(depth: np.ndarray, intr: Intrinsics) -> np.ndarray:

@@ -1,5 +1,6 @@
-"""Perception: back-project a frame, crop it to the workspace, remove the table plane using the
-known camera pose, and segment the remaining points into objects.
+"""Perception: back-project a frame, crop it to the cell's workspace, find the table (given, or
+estimated: core/cell.py), keep the points above it in the cell frame, and segment them into
+objects.
 
 Segmentation splits the cloud where neighbouring surface patches meet in a concave crease and
 keeps convex and smooth connections (the local-convexity criterion of Stein et al., "Object
@@ -21,6 +22,8 @@ segmentation, and PCL's LCCP has no maintained Python binding.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import open3d as o3d
 from scipy.sparse import coo_matrix
@@ -28,10 +31,10 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from scenegrasp.core.camera import backproject
+from scenegrasp.core.cell import Cell, Table, cell_frame, find_table
 from scenegrasp.core.frame import Frame
-from scenegrasp.core.geometry import transform_points
+from scenegrasp.core.geometry import invert, transform_points
 
-WORKSPACE_HALF = 0.25  # m, square around the world origin kept for planning
 TABLE_MARGIN = 0.010  # m, points lower than this above the table are table (3 sigma of the Kinect at 1.2 m)
 MAX_HEIGHT = 0.40  # m
 VOXEL = 0.004  # m, grid the segmentation works on
@@ -54,12 +57,38 @@ def world_points(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
     return transform_points(frame.camera_pose, pts[valid].astype(np.float64)), np.argwhere(valid)
 
 
-def object_points(frame: Frame, table_z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """World points above the table inside the workspace, with their pixels."""
+@dataclass(frozen=True)
+class Located:
+    """A frame placed in its cell: ``points`` (N, 3) between TABLE_MARGIN and MAX_HEIGHT above the
+    table inside the workspace, in the cell frame (table z = 0), and their ``pixels`` (N, 2);
+    ``cell_pose`` (4, 4) T_world_cell; the ``table`` used; ``in_workspace``: readings in the workspace."""
+
+    points: np.ndarray
+    pixels: np.ndarray
+    cell_pose: np.ndarray
+    table: Table
+    in_workspace: int
+
+
+def locate(frame: Frame, cell: Cell) -> Located:
+    """The frame's object points in ``cell`` (PlanInputError when its table cannot be found)."""
     pts, pix = world_points(frame)
-    keep = ((np.abs(pts[:, 0]) < WORKSPACE_HALF) & (np.abs(pts[:, 1]) < WORKSPACE_HALF)
-            & (pts[:, 2] > table_z + TABLE_MARGIN) & (pts[:, 2] < table_z + MAX_HEIGHT))
-    return pts[keep], pix[keep]
+    box = cell.box()
+    inside = box.contains(pts)
+    pts, pix = pts[inside], pix[inside]
+    camera = frame.camera_pose[:3, 3]
+    table = find_table(cell, pts, camera)
+    pose = cell_frame(table, box, cell.robot_base, camera)
+    if not np.array_equal(pose, np.eye(4)):
+        pts = transform_points(invert(pose), pts)
+    keep = (pts[:, 2] > TABLE_MARGIN) & (pts[:, 2] < MAX_HEIGHT)
+    return Located(pts[keep], pix[keep], pose, table, int(inside.sum()))
+
+
+def object_points(frame: Frame, cell: Cell) -> tuple[np.ndarray, np.ndarray]:
+    """(points (N, 3) in the cell frame, pixels (N, 2)) above the table inside the workspace."""
+    located = locate(frame, cell)
+    return located.points, located.pixels
 
 
 def _inside(hull, xy: np.ndarray, samples: int = 200) -> float:

@@ -5,6 +5,11 @@
     drop colliding and unreachable grasps, sort by quality and closeness to the completed
     object's centre of mass and to that of the touching regions it may be part of (grasping.ranking)
 
+Every stage runs in the cell frame (core/cell.py: table at z = 0, y the robot's forward
+direction), so no answer depends on the caller's world frame; grasps and objects are turned back
+into the world at the end. Each answer carries ``diagnostics``: what every stage kept, and when
+nothing is left, which stage emptied it (``empty_stage``).
+
 Methods: ``baseline`` runs the grasp network on the input view itself (the paper's FC-GQ-CNN
 baseline; no completion, so only reach is checked); ``stg`` uses the top view of the completed
 scene; ``sag`` the 6 dodecahedron views, with the grasp network trained on hemisphere views
@@ -19,11 +24,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import trimesh
 
+from scenegrasp.core.cell import Cell
 from scenegrasp.core.frame import Frame
+from scenegrasp.core.geometry import invert, transform_points
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
-from scenegrasp.core.grasping.ranking import centres_of_mass, rank
-from scenegrasp.core.perception import object_points, segment, touching_groups
+from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, rank
+from scenegrasp.core.perception import locate, segment, touching_groups
 from scenegrasp.core.views import render_views
 
 METHODS = ("baseline", "stg", "sag")
@@ -53,10 +60,12 @@ class PlanResult:
     objects: list[ObjectFound]
     timings_ms: dict[str, float] = field(default_factory=dict)
     model: dict[str, str] = field(default_factory=dict)
+    diagnostics: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"grasps": [g.to_dict() for g in self.grasps], "objects": [o.to_dict() for o in self.objects],
-                "timings_ms": {k: round(v, 2) for k, v in self.timings_ms.items()}, "model": self.model}
+                "timings_ms": {k: round(v, 2) for k, v in self.timings_ms.items()}, "model": self.model,
+                "diagnostics": self.diagnostics}
 
 
 class StageClock:
@@ -73,13 +82,14 @@ class StageClock:
 
 
 class GraspPipeline:
-    """Both networks and the Panda model, loaded once and kept warm on ``device``."""
+    """Both networks and the arms' kinematics, loaded once and kept warm on ``device``; ``cell``
+    is the cell a plan is made in when the plan names none (default: ``Cell()``, the world is the
+    robot base frame and the table is estimated)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
-                 completion_model: str = "completion", robot_base: np.ndarray | None = None, check_reach: bool = True):
+                 completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
-        from scenegrasp.core.grasping.ranking import DEFAULT_BASE, PandaReach
 
         self.device = device
         self.policies = {"top": GraspPolicy(top_model, device)}
@@ -91,48 +101,70 @@ class GraspPipeline:
             self.completer = ShapeCompleter(completion_model, device)
         except FileNotFoundError:  # baseline still works; stg and sag say what is missing
             self.completer = None
-        self.reach = PandaReach(DEFAULT_BASE if robot_base is None else robot_base) if check_reach else None
+        self.cell = cell or Cell()
+        self.check_reach = check_reach
+        self._arms: dict[str, ArmReach] = {}
         self.model = {"gqcnn_top": top_model, "gqcnn_all": all_model if self.policies["all"] is not self.policies["top"] else top_model,
                       "completion": completion_model if self.completer is not None else ""}
         self.completion_model = completion_model
 
     def plan(self, frame: Frame, method: str = "stg", max_grasps: int = 10, seed: int = 0,
-             sag_network: str = "all", table_z: float = 0.0) -> PlanResult:
-        """Ranked grasps for ``frame`` by ``method`` (baseline, stg or sag). ``seed`` seeds the
-        views' noise and the Monte-Carlo dropout (torch's global generator): same frame and
-        seed, same answer."""
+             sag_network: str = "all", cell: Cell | None = None) -> PlanResult:
+        """Ranked grasps in the world frame for ``frame`` by ``method`` (baseline, stg or sag) in
+        ``cell`` (default: the frame's own, else the pipeline's). ``seed`` seeds the views' noise and the Monte-Carlo
+        dropout (torch's global generator): same frame and seed, same answer. PlanInputError
+        (core/cell.py) when the frame cannot be placed in the cell."""
         import torch
 
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
         if method != "baseline" and self.completer is None:
             raise FileNotFoundError(f"method {method!r} needs the completion network's weights ({self.completion_model!r})")
+        cell = cell or frame.cell or self.cell
         torch.manual_seed(seed)
         clock = StageClock()
-        points, pixels = object_points(frame, table_z)
+        located = locate(frame, cell)
+        to_cell = invert(located.cell_pose)
+        frame = replace(frame, camera_pose=to_cell @ frame.camera_pose) if not _identity(to_cell) else frame
+        points, pixels = located.points, located.pixels
+        diagnostics = {"points_in_workspace": located.in_workspace, "points_above_table": len(points),
+                       "table": located.table.to_dict(), "object_count": 0, "candidates_per_view": {},
+                       "dropped_collision_count": 0, "dropped_reach_count": 0, "empty_stage": ""}
         clock.lap("filter")
         regions = segment(points, frame.camera_pose[:3, 3])
         clock.lap("segment")
+        diagnostics["object_count"] = len(regions)
         if not regions:
-            return self._result([], [], clock)
+            return self._result([], [], clock, diagnostics, located.cell_pose, "table" if not len(points) else "segment")
+        reach = self._arm(cell.robot).at(to_cell @ cell.robot_base) if self.check_reach else None
         if method == "baseline":
             objects = [_found(k + 1, points[r]) for k, r in enumerate(regions)]
             grasps = self._grasp_input_view(frame, pixels, regions)
             clock.lap("grasp")
-            ranked = self._rank(grasps, None, None, max_grasps)
+            scene, centres = None, None
         else:
-            meshes = self._complete(points, regions, frame.camera_pose, table_z)
+            meshes = self._complete(points, regions, frame.camera_pose)
             clock.lap("complete")
             objects = [_found(k + 1, points[r], meshes.get(k + 1)) for k, r in enumerate(regions)]
             if not meshes:
-                return self._result([], objects, clock)
-            scene, grasps = self._grasp_completed_scene(meshes, method, sag_network, table_z, seed, clock)
+                return self._result([], objects, clock, diagnostics, located.cell_pose, "complete")
+            scene, grasps = self._grasp_completed_scene(meshes, method, sag_network, seed, clock)
             kept = sorted(meshes)
             groups = touching_groups(points, [regions[k - 1] for k in kept])
             centres = dict(zip(kept, centres_of_mass([meshes[k] for k in kept], groups)))  # own and group's, (2, 3) each
-            ranked = self._rank(grasps, scene, centres, max_grasps)
+        for g in grasps:
+            diagnostics["candidates_per_view"][g.view] = diagnostics["candidates_per_view"].get(g.view, 0) + 1
+        dropped: dict[str, int] = {}
+        ranked = rank(grasps, scene, reach, max_grasps, centres=centres, dropped=dropped)
+        diagnostics["dropped_collision_count"], diagnostics["dropped_reach_count"] = dropped["collision"], dropped["reach"]
         clock.lap("rank")
-        return self._result(ranked, objects, clock)
+        empty = "" if ranked else "grasp" if not grasps else "collision" if dropped["collision"] == len(grasps) else "reach"
+        return self._result(ranked, objects, clock, diagnostics, located.cell_pose, empty)
+
+    def _arm(self, robot: str) -> ArmReach:
+        if robot not in self._arms:
+            self._arms[robot] = ArmReach(robot)
+        return self._arms[robot]
 
     def _grasp_input_view(self, frame: Frame, pixels: np.ndarray, regions: list[np.ndarray]) -> list[Grasp]:
         """The baseline: the grasp network on the input depth, regions as the object mask; grasps
@@ -143,24 +175,23 @@ class GraspPipeline:
         result = self.policies["top"].plan(frame.depth, frame.intrinsics, frame.camera_pose, mask, top_k=50, view="input")
         return [g for g in result.grasps if g.pose[2, 2] <= MAX_APPROACH_UP]
 
-    def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray,
-                  table_z: float) -> dict[int, trimesh.Trimesh]:
-        """Completed world-frame mesh of each region by object id (1-based); regions whose
+    def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray) -> dict[int, trimesh.Trimesh]:
+        """Completed cell-frame mesh of each region by object id (1-based); regions whose
         completion leaves nothing above the table are missing."""
         meshes = {}
         for k, r in enumerate(regions):
-            mesh = self.completer.complete(points[r], camera_pose, table_z).mesh
+            mesh = self.completer.complete(points[r], camera_pose).mesh
             if mesh is not None:
                 meshes[k + 1] = mesh
         return meshes
 
-    def _grasp_completed_scene(self, meshes: dict, method: str, sag_network: str, table_z: float, seed: int,
+    def _grasp_completed_scene(self, meshes: dict, method: str, sag_network: str, seed: int,
                                clock: StageClock) -> tuple[SceneGeometry, list[Grasp]]:
         """The estimated scene (completed meshes and the table), its views (stg: top; sag: the
         dodecahedron's upper half) with the paper's noise, and the grasp network's grasps on each,
         their object ids those of ``meshes``."""
         kept = sorted(meshes)
-        scene = SceneGeometry([meshes[k] for k in kept], table_z, cast_table=True)
+        scene = SceneGeometry([meshes[k] for k in kept], cast_table=True)
         views = render_views(scene, method, np.random.default_rng(seed))
         clock.lap("render")
         policy = self.policies["top"] if method == "stg" else self.policies[sag_network]
@@ -172,16 +203,30 @@ class GraspPipeline:
         clock.lap("grasp")
         return scene, grasps
 
-    def _rank(self, grasps: list[Grasp], scene: SceneGeometry | None, centres: dict | None, max_grasps: int) -> list[Grasp]:
-        return rank(grasps, scene, self.reach, max_grasps, centres=centres)
-
-    def _result(self, grasps: list[Grasp], objects: list[ObjectFound], clock: StageClock) -> PlanResult:
+    def _result(self, grasps: list[Grasp], objects: list[ObjectFound], clock: StageClock, diagnostics: dict,
+                cell_pose: np.ndarray, empty_stage: str) -> PlanResult:
+        """The answer in the world frame (grasps and objects turned back from the cell frame)."""
         timings = dict(clock.timings_ms)
         timings["total"] = sum(timings.values())
-        return PlanResult(grasps, objects, timings, self.model)
+        if not _identity(cell_pose):
+            grasps = [replace(g, pose=cell_pose @ g.pose) for g in grasps]
+            objects = [_moved(o, cell_pose) for o in objects]
+        return PlanResult(grasps, objects, timings, self.model, diagnostics | {"empty_stage": empty_stage})
+
+
+def _identity(pose: np.ndarray) -> bool:
+    return np.array_equal(pose, np.eye(4))
 
 
 def _found(object_id: int, points: np.ndarray, mesh=None) -> ObjectFound:
     """What the answer says of one region: its observed ``points`` (N, 3) and, when completed, its mesh."""
     bounds = mesh.bounds if mesh is not None else np.stack([points.min(axis=0), points.max(axis=0)])
     return ObjectFound(object_id, len(points), points.mean(axis=0).tolist(), np.asarray(bounds).tolist())
+
+
+def _moved(found: ObjectFound, pose: np.ndarray) -> ObjectFound:
+    """``found`` from the cell frame into the world: its centroid, and the world box around its bounds' corners."""
+    lo, hi = np.asarray(found.bounds)
+    corners = transform_points(pose, np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]))
+    centroid = transform_points(pose, np.asarray(found.centroid)[None])[0]
+    return replace(found, centroid=centroid.tolist(), bounds=[corners.min(axis=0).tolist(), corners.max(axis=0).tolist()])

@@ -7,15 +7,18 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.core.camera import Intrinsics
+from scenegrasp.core.camera import D435, D435_HD, KINECT, Intrinsics
 from scenegrasp.core.frame import Frame
 from scenegrasp.core.geometry import make_pose, rotation_z
 from scenegrasp.sim.camera import DepthRenderer
+from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel
-from scenegrasp.sim.sensor import kinect_depth
+from scenegrasp.sim.sensor import d435_depth, kinect_depth
 from scenegrasp.sim.world import BOX_HALF, World, resting_height, stable_orientation
 
 PAPER_YAWS_DEG = (0, 72, 144, 216, 288)
+SENSORS = {"kinect": kinect_depth, "d435": d435_depth}  # a depth camera's model by name (sim/sensor.py)
+CAMERAS = {"kinect": (KINECT, "kinect"), "d435": (D435, "d435"), "d435-hd": (D435_HD, "d435")}  # --camera: (intrinsics, sensor)
 WORKSPACE_HALF = 0.15  # m, the 30 cm workspace square around the origin
 CENTRE = np.zeros(3)
 
@@ -90,14 +93,14 @@ def clutter_scene(objs: list[ObjectModel], seed: int, mode: str = "box") -> Worl
 
 def capture(world: World, renderer: DepthRenderer, camera_pose: np.ndarray, intr: Intrinsics,
             rng: np.random.Generator | None, sensor: str = "kinect") -> Frame:
-    """A Frame of the world as the real camera sees it (``sensor="kinect"``) or clean ("none"),
-    with ground truth: names and world poses of the objects still present."""
+    """A Frame of the world as the real camera sees it (``sensor``: "kinect", "d435") or clean ("none"),
+    with ground truth (names and world poses of the objects still present) and the simulated cell."""
     depth, mask = renderer.render(camera_pose, intr)
-    if sensor == "kinect":
-        depth = kinect_depth(depth, intr, rng)
+    if sensor != "none":
+        depth = SENSORS[sensor](depth, intr, rng)
         mask = np.where(depth > 0, mask, 0)
     present = world.present()
     gt = {"object_names": np.array([world.objects[i].name for i in present]),
           "object_ids": np.array(present, dtype=np.int32),
           "object_poses": np.array([world.object_pose(i) for i in present]).reshape(-1, 4, 4)}
-    return Frame(depth=depth, K=intr.K, camera_pose=camera_pose, segmask=mask.astype(np.int32), gt=gt)
+    return Frame(depth=depth, K=intr.K, camera_pose=camera_pose, segmask=mask.astype(np.int32), gt=gt, cell=SIM_CELL)

@@ -14,6 +14,15 @@ noise the networks are trained with. Its numbers:
   3 px to its left), surfaces seen at grazing angles beyond 78 deg return nothing, and 0.5 % of the
   remaining pixels drop out at random.
 
+``d435_depth``: an Intel RealSense D435-like active stereo camera (the intrinsics in
+core/camera.py: D435 at 848x480, D435_HD at 1280x720, from its 87 x 58 deg depth field of view):
+- axial noise growing with the square of the distance, the stereo error
+  sigma_z = z^2 * D435_SUBPIXEL / (f * D435_BASELINE) with a 50 mm baseline and 0.08 px
+  sub-pixel accuracy (Intel's depth-RMS-error formula: 1.3 mm at 0.6 m, 3.6 mm at 1 m at 848x480);
+- depth in 1 mm steps, readings only from 0.28 m (its minimum range at 848x480) to 10 m;
+- edge dropouts: half the pixels within D435_EDGE_PX of a depth jump over D435_EDGE_JUMP return
+  nothing (the stereo matcher fails where the two views see different surfaces), 1 % at random.
+
 The noise the networks are trained with is the paper's (``scenegrasp.core.noise``).
 """
 
@@ -24,6 +33,9 @@ from scipy import ndimage
 
 from scenegrasp.core.camera import Intrinsics, backproject
 
+D435_BASELINE, D435_SUBPIXEL = 0.050, 0.08  # m, px
+D435_RANGE = (0.28, 10.0)  # m
+D435_EDGE_JUMP, D435_EDGE_PX, D435_EDGE_DROP, D435_DROPOUT = 0.01, 2, 0.5, 0.01  # m, px, fraction, fraction
 KINECT_BASELINE, KINECT_DISPARITY_FOCAL, KINECT_SUBPIXEL = 0.075, 580.0, 8.0
 KINECT_RANGE = (0.8, 4.0)  # m
 SHADOW_JUMP, SHADOW_WIDTH = 0.02, 3  # m, px
@@ -69,4 +81,19 @@ def kinect_depth(depth: np.ndarray, intr: Intrinsics, rng: np.random.Generator) 
     shadow = valid & (depth - nearer_left > SHADOW_JUMP)
     missing = (~valid | shadow[vj, uj] | (theta > GRAZING_LIMIT) | (z < KINECT_RANGE[0]) | (z > KINECT_RANGE[1])
                | (rng.random(z.shape) < DROPOUT))
+    return np.where(missing, 0.0, z).astype(np.float32)
+
+
+def d435_depth(depth: np.ndarray, intr: Intrinsics, rng: np.random.Generator) -> np.ndarray:
+    """Clean rendered depth (H, W) m -> what a RealSense D435 would report (0 = no reading)."""
+    valid = depth > 0
+    z = depth.astype(np.float64)
+    sigma = z ** 2 * D435_SUBPIXEL / (intr.fx * D435_BASELINE)
+    z = np.round((z + rng.normal(0.0, 1.0, z.shape) * sigma) * 1000.0) / 1000.0
+    padded = np.where(valid, depth, np.inf)
+    size = 2 * D435_EDGE_PX + 1
+    near, far = ndimage.minimum_filter(padded, size=size), ndimage.maximum_filter(np.where(valid, depth, 0.0), size=size)
+    edge = (far - near > D435_EDGE_JUMP) | (valid & ~ndimage.binary_erosion(valid, iterations=D435_EDGE_PX))
+    missing = (~valid | (edge & (rng.random(z.shape) < D435_EDGE_DROP)) | (rng.random(z.shape) < D435_DROPOUT)
+               | (z < D435_RANGE[0]) | (z > D435_RANGE[1]))
     return np.where(missing, 0.0, z).astype(np.float32)

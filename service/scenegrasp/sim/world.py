@@ -203,6 +203,10 @@ class World:
                 break
         return t
 
+    def reset(self) -> None:
+        """Back to the model's initial state (every joint, velocity and actuator as built)."""
+        mujoco.mj_resetData(self.model, self.data)
+
     # --- hand ----------------------------------------------------------------------------
     def park_hand(self) -> None:
         self.set_hand_base(make_pose(np.eye(3), PARKED))

@@ -3,9 +3,9 @@ by quality, minus a centre-of-mass term where the object's shape is known.
 
 - Collision: the open hand swept from its pre-grasp pose (grasping/analytic.collision_free)
   against every completed mesh and the table.
-- Reach: inverse kinematics of a Franka Panda (the joint chain and joint limits of
-  pybullet_data's franka_panda URDF, Apache-2.0, shipped as core/robots/panda.urdf) at its base pose (default: 60 cm behind the workspace centre
-  on the -y side, facing +y); a grasp is reachable when a solution within the joint limits puts
+- Reach: inverse kinematics of a Franka Panda or FR3 (the joint chains and joint limits of
+  pybullet_data's franka_panda URDF and franky-sim's FR3 URDF, both Apache-2.0, shipped in
+  core/robots) at the cell's robot base pose; a grasp is reachable when a solution within the joint limits puts
   the TCP within REACH_TOLERANCE of the grasp (position) and REACH_ANGLE_TOLERANCE
   (orientation). The parallel jaw is symmetric, so a grasp turned by half a turn about its
   approach is the same grasp: both are tried. The TCP sits TCP_OFFSET along the hand's z axis
@@ -19,7 +19,7 @@ by quality, minus a centre-of-mass term where the object's shape is known.
   farther one counts: the grasp must suit the region being a whole object and being part of a
   bigger one. The price is in clutter, where separate objects that touch share a group: a grasp
   at an object's own centre loses 0.05 quality per cm between its own and the group's centre,
-  which favours objects near a pile's middle (measured: clearance within noise, see README).
+  which favours objects near a pile's middle (measured: clearance within noise, docs/method.md).
 
 Why the kinematics are written here: the solver runs damped least squares from 14 seeds, for
 both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
@@ -30,6 +30,7 @@ ms per iteration. The chain is read from the shipped URDF, and a test checks it 
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
@@ -43,7 +44,6 @@ from scenegrasp_client.franka import READY_JOINTS
 TCP_OFFSET = 0.1034  # m, panda_hand (flange) to TCP
 REACH_TOLERANCE = 0.005  # m
 REACH_ANGLE_TOLERANCE = np.deg2rad(3.0)
-DEFAULT_BASE = np.array([[0.0, -1, 0, 0], [1, 0, 0, -0.6], [0, 0, 1, 0], [0, 0, 0, 1]])  # 60 cm behind the workspace centre (-y), facing +y
 FLIP = np.diag([-1.0, -1.0, 1.0])  # half a turn about the approach (z)
 RANDOM_SEEDS = 13  # fixed random start configurations besides READY_JOINTS (a far-tilted hand is found only from some)
 IK_ITERATIONS = 60
@@ -51,9 +51,14 @@ IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
 
 
-def panda_urdf() -> str:
-    """The Panda's kinematic chain shipped with the core (core/robots/panda.urdf)."""
-    return str(Path(__file__).resolve().parent.parent / "robots" / "panda.urdf")
+ROBOTS = {"panda": ("panda.urdf", "panda_hand"), "fr3": ("fr3.urdf", "hand")}  # arm: (its chain in core/robots, the hand link)
+
+
+def robot_urdf(robot: str) -> str:
+    """The kinematic chain of ``robot`` (panda or fr3) shipped with the core (core/robots/)."""
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}: use one of {', '.join(ROBOTS)}")
+    return str(Path(__file__).resolve().parent.parent / "robots" / ROBOTS[robot][0])
 
 
 def _origin(joint: ET.Element) -> np.ndarray:
@@ -71,12 +76,15 @@ def _axis(joint: ET.Element) -> np.ndarray:
     return np.array([float(v) for v in (element.get("xyz") if element is not None else "1 0 0").split()])
 
 
-class PandaReach:
-    """Batched forward and inverse kinematics of a Panda arm whose base sits at ``base_pose`` (4, 4) in the world."""
+class ArmReach:
+    """Batched forward and inverse kinematics of a Franka arm (``robot``: panda or fr3) whose base
+    sits at ``base_pose`` (4, 4) in the world."""
 
-    def __init__(self, base_pose: np.ndarray = DEFAULT_BASE, urdf: str | None = None, tip: str = "panda_hand"):
-        self.base_pose = np.asarray(base_pose, float)
-        urdf = urdf or panda_urdf()
+    def __init__(self, robot: str = "panda", base_pose: np.ndarray | None = None):
+        self.robot = robot
+        self.base_pose = np.eye(4) if base_pose is None else np.asarray(base_pose, float)
+        self.urdf = urdf = robot_urdf(robot)
+        tip = ROBOTS[robot][1]
         joints = {j.find("child").get("link"): j for j in ET.parse(urdf).getroot().iter("joint")}
         chain, link = [], tip
         while link in joints:  # walk from the tip to the root
@@ -91,6 +99,12 @@ class PandaReach:
         if len(self.lower) != 7 or any(np.abs(_axis(j) - [0, 0, 1]).max() > 0 for j, r in zip(chain, self.revolute) if r):
             raise ValueError(f"{urdf}: expected 7 revolute joints about their z axes up to {tip!r}")
         self.seeds = np.vstack([READY_JOINTS, np.random.default_rng(0).uniform(self.lower, self.upper, (RANDOM_SEEDS, 7))])
+
+    def at(self, base_pose: np.ndarray) -> "ArmReach":
+        """The same arm with its base at ``base_pose`` (4, 4) (a shallow copy: the chain is shared)."""
+        moved = copy.copy(self)
+        moved.base_pose = np.asarray(base_pose, float)
+        return moved
 
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(N, 7) joint angles -> (hand poses (N, 4, 4), joint positions (N, 7, 3), joint axes (N, 7, 3)) in the world."""
@@ -185,13 +199,15 @@ def centres_of_mass(meshes, groups: np.ndarray | None = None) -> np.ndarray:
     return np.stack([own, group], axis=1)
 
 
-def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_grasps: int = 20,
-         max_reach_checks: int = 80, centres: dict[int, np.ndarray] | None = None) -> list[Grasp]:
+def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_grasps: int = 20,
+         max_reach_checks: int = 80, centres: dict[int, np.ndarray] | None = None,
+         dropped: dict[str, int] | None = None) -> list[Grasp]:
     """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to
     skip) and reachable by ``reach`` (or None to skip; the best ``max_reach_checks`` collision-free
-    grasps are tried in one batch); a reachable twin replaces its grasp. ``grasps`` are not changed. With ``centres``
-    (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by quality - COM_WEIGHT x
-    the distance to the farthest of their object's centres."""
+    grasps are tried in one batch); a reachable twin replaces its grasp. ``grasps`` are not changed.
+    With ``centres`` (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by quality -
+    COM_WEIGHT x the distance to the farthest of their object's centres. ``dropped``, when given,
+    gets how many grasps each check dropped ("collision", "reach")."""
     from scenegrasp.core.grasping.analytic import collision_free
 
     def score(g: Grasp) -> float:
@@ -200,12 +216,17 @@ def rank(grasps: list[Grasp], scene=None, reach: PandaReach | None = None, max_g
             return g.quality
         return g.quality - COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - np.reshape(centre, (-1, 3)), axis=1).max())
 
+    counts = {"collision": 0, "reach": 0}
     ordered = sorted((replace(g, score=score(g)) for g in grasps), key=lambda g: -g.score)
     if scene is not None and ordered:
         free = collision_free(scene, np.array([g.pose for g in ordered]))
+        counts["collision"] = int(np.sum(~free))
         ordered = [g for g, ok in zip(ordered, free) if ok]
-    if reach is None or not ordered:
-        return ordered[:max_grasps]
-    candidates = ordered[:max_reach_checks]
-    _, ok, used = reach.solutions(np.array([g.pose for g in candidates]))
-    return [replace(g, pose=pose) for g, reached, pose in zip(candidates, ok, used) if reached][:max_grasps]
+    if reach is not None and ordered:
+        candidates = ordered[:max_reach_checks]
+        _, ok, used = reach.solutions(np.array([g.pose for g in candidates]))
+        counts["reach"] = int(np.sum(~ok))
+        ordered = [replace(g, pose=pose) for g, reached, pose in zip(candidates, ok, used) if reached]
+    if dropped is not None:
+        dropped.update(counts)
+    return ordered[:max_grasps]
