@@ -89,7 +89,7 @@ def test_no_table_names_the_camera_pose():
 def test_cell_frame_of_the_simulated_cell_is_the_world():
     frame = Frame.load(DATA / "mustard_45.npz")
     table = find_table(SIM_CELL, np.zeros((0, 3)), frame.camera_pose[:3, 3])
-    assert np.array_equal(cell_frame(table, SIM_CELL.box(), SIM_CELL.robot_base, frame.camera_pose[:3, 3]), np.eye(4))
+    assert np.array_equal(cell_frame(table, SIM_CELL.box(), SIM_CELL.robot_base), np.eye(4))
 
 
 def test_cell_round_trips_through_its_json_and_a_world_change():
@@ -162,6 +162,23 @@ def test_best_grasp_does_not_depend_on_the_world_frame(pipeline, method):
             assert _angle_deg(w[:3, :3] @ normal, np.array(moved.diagnostics["table"]["plane"][:3])) < 0.01
 
 
+def test_a_y_up_world_gives_the_same_grasp_and_object_bounds(pipeline):
+    """A world whose y axis is up (the table found against the robot base's z, not the world's):
+    the same best grasp, and the objects' world boxes permuted with the axes."""
+    frame = Frame.load(DATA / "mustard_45.npz")
+    w = make_pose(Rotation.from_euler("x", -90, degrees=True).as_matrix(), [0.3, 0.8, -1.2])  # old z -> new y
+    reference = pipeline.plan(frame, "stg", max_grasps=3, seed=5, cell=Cell(robot_base=SIM_BASE))
+    moved = pipeline.plan(replace(frame, camera_pose=w @ frame.camera_pose), "stg", max_grasps=3, seed=5,
+                          cell=Cell(robot_base=w @ SIM_BASE))
+    assert moved.grasps, moved.diagnostics
+    distance, angle = _same_grasp(w @ reference.grasps[0].pose, moved.grasps[0].pose)
+    assert distance < 0.005 and angle < 5.0
+    lo, hi = transform_points(w, np.array(reference.objects[0].bounds))
+    assert np.allclose(np.minimum(lo, hi), moved.objects[0].bounds[0], atol=0.005)
+    assert np.allclose(np.maximum(lo, hi), moved.objects[0].bounds[1], atol=0.005)
+    assert moved.diagnostics["table"]["tilt_deg"] < 0.5  # against the base's z
+
+
 def test_an_empty_answer_names_the_stage_that_emptied_it(pipeline):
     frame = Frame.load(DATA / "mustard_45.npz")
     elsewhere = replace(SIM_CELL, workspace=Box(np.eye(4), np.array([0.3, 0.3, -0.1]), np.array([0.6, 0.6, 0.6])))
@@ -171,6 +188,6 @@ def test_an_empty_answer_names_the_stage_that_emptied_it(pipeline):
     unreachable = pipeline.plan(frame, "stg", cell=far)
     d = unreachable.diagnostics
     assert not unreachable.grasps and d["empty_stage"] == "reach" and d["dropped_reach_count"] > 0
-    assert d["candidates_per_view"]["top"] >= d["dropped_reach_count"] + d["dropped_collision_count"] > 0
+    assert d["dropped_reach_count"] + d["dropped_collision_count"] == d["candidates_per_view"]["top"]  # every candidate dropped
     found = pipeline.plan(frame, "sag", cell=SIM_CELL).diagnostics
     assert found["empty_stage"] == "" and found["object_count"] == 1 and set(found["candidates_per_view"]) >= {"top", "side0"}

@@ -85,10 +85,10 @@ def test_clutter_report_counts_the_scenes_each_object_was_left_in():
 
 def test_scene_in_the_robot_base_frame_plans_with_no_cell_and_a_cell_file_moves_it(tmp_path, capsys):
     """`scene --world-frame base` writes a frame with no cell (the camera pose in the robot base
-    frame); `plan` finds the table itself. The simulator's frame with the simulator's cell as a
-    file gives the same grasp, in that frame."""
+    frame); `plan` finds the table itself. A cell file given to `plan` is the cell it plans in:
+    the table height it names, and the same grasp as the simulator's frame with its own cell."""
     from scenegrasp.core.checkpoint import WEIGHTS_DIR
-    from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
+    from scenegrasp.sim.cell import SIM_BASE
 
     if not (WEIGHTS_DIR / "completion.pt").exists():
         pytest.skip("completion model not shipped")
@@ -101,12 +101,14 @@ def test_scene_in_the_robot_base_frame_plans_with_no_cell_and_a_cell_file_moves_
     in_base = json.loads(capsys.readouterr().out)
     assert in_base["diagnostics"]["table"]["source"] == "auto" and in_base["grasps"]
     cell_file = tmp_path / "cell.json"
-    cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
-    assert main(["plan", str(sim), "--json", "--max-grasps", "1", "--cell", str(cell_file)]) == 0
+    cell_file.write_text(json.dumps({"table": {"height_m": 0.0}}))  # the base frame, the table at the base's height
+    assert main(["plan", str(base), "--json", "--max-grasps", "1", "--cell", str(cell_file)]) == 0
+    given = json.loads(capsys.readouterr().out)
+    assert given["diagnostics"]["table"]["source"] == "height"
+    assert main(["plan", str(sim), "--json", "--max-grasps", "1"]) == 0
     in_sim = json.loads(capsys.readouterr().out)
     moved = SIM_BASE @ np.array(in_base["grasps"][0]["matrix"])
     assert np.linalg.norm(moved[:3, 3] - np.array(in_sim["grasps"][0]["matrix"])[:3, 3]) < 0.02
-    assert in_sim["diagnostics"]["table"]["source"] == "height"
     (tmp_path / "bad.json").write_text('{"table": {"height_m": "low"}}')
     assert main(["plan", str(sim), "--cell", str(tmp_path / "bad.json")]) == 2
     assert "cell.table" in capsys.readouterr().err

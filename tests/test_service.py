@@ -102,8 +102,8 @@ def test_http_plan_answers_the_wire_contract(server, frame, method):
 
 def test_robot_base_frame_with_no_cell_plans_the_same_grasps(server, frame):
     """The frame re-expressed in the robot base frame, sent with an empty cell (world = robot base,
-    table estimated, default workspace): the grasps are the simulator-frame ones, moved, within
-    5 mm; the table found is reported."""
+    table estimated, default workspace): the best grasp is the simulator-frame one (table given,
+    its 50 cm workspace), moved, within 3 cm; the table found is reported."""
     base_pose = np.linalg.inv(SIM_BASE) @ frame.camera_pose
     pose = {"position_m": base_pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(base_pose[:3, :3]).tolist()}
     answer = _post(server, _npy(frame.depth), _body(frame, camera_pose=pose, cell={})).json()
@@ -300,3 +300,23 @@ def test_robot_client_executes_a_planned_grasp_in_the_simulated_world(server, fr
     skipped = execute_first_feasible(adapter, unlikely)
     assert (skipped.held, skipped.stage, skipped.grasp_index) == (False, "quality", -1)
     assert np.array_equal(world.data.qpos, home)
+
+
+def test_client_sends_a_cell_over_both_transports(server, frame):
+    """The robot client's ``cell`` (its JSON form) reaches the planner over HTTP and gRPC alike:
+    the frame told in the robot base frame with an empty cell finds the table itself."""
+    from scenegrasp_client import PlannerClient
+
+    in_base = np.linalg.inv(SIM_BASE) @ frame.camera_pose
+    answers = []
+    for url in (server["url"], f"grpc://{server['grpc']}"):
+        client = PlannerClient(url)
+        answers.append(client.plan(frame.depth, frame.K, in_base, method="stg", max_grasps=3, cell={}))
+        client.close()
+    http, grpc_answer = answers
+    assert http.grasps and np.allclose(http.grasps[0].pose, grpc_answer.grasps[0].pose)
+    for a in answers:
+        assert a.diagnostics["table"]["source"] == "auto" and a.diagnostics["empty_stage"] == ""
+        assert np.allclose(a.diagnostics["table"]["plane"][:3], [0, 0, 1], atol=0.01)
+    with pytest.raises(ValueError, match="rigid"):
+        PlannerClient(server["url"]).plan(frame.depth, frame.K, 2 * in_base)

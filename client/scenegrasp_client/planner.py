@@ -146,7 +146,7 @@ class PlannerClient:
             raise PlannerError(str(r.status_code), err.get("field", ""), err.get("message", ""))
         a = r.json()
         return PlanAnswer(_grasps(a["grasps"]), a["objects"], a["timings_ms"], a["model"], a.get("request_id", ""),
-                          a["diagnostics"])
+                          a.get("diagnostics", {}))  # a server older than the field sends none
 
     def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell) -> PlanAnswer:
         import grpc
@@ -171,7 +171,8 @@ class PlannerClient:
         objects = [{"id": o.id, "point_count": o.point_count, "centroid_m": _xyz(o.centroid_m), "bounds_min_m": _xyz(o.bounds_min_m),
                     "bounds_max_m": _xyz(o.bounds_max_m)} for o in a.objects]
         diagnostics = MessageToDict(a.diagnostics, preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
-        diagnostics["table"]["plane"] = [diagnostics["table"]["plane"].get(k, 0.0) for k in "abcd"]  # as over HTTP
+        if "table" in diagnostics:  # as over HTTP; a server older than the field sends none
+            diagnostics["table"]["plane"] = [diagnostics["table"].get("plane", {}).get(k, 0.0) for k in "abcd"]
         return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id, diagnostics)
 
     def close(self) -> None:

@@ -199,7 +199,7 @@ def cmd_serve(args) -> int:
     from scenegrasp.api.schemas import read_cell_file
     from scenegrasp.api.server import serve
 
-    serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None)
+    serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None, args.keep_debug)
     return 0
 
 
@@ -214,7 +214,14 @@ def cmd_plan(args) -> int:
     frame = Frame.load(args.frame)
     cell = read_cell_file(args.cell) if args.cell else None  # else the frame's own cell, else the default
     pipeline = GraspPipeline(resolve_device(args.device), check_reach=not args.no_reach)
-    result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_network, cell=cell)
+    result = pipeline.plan(frame, args.method, args.max_grasps, args.seed, args.sag_network, cell=cell,
+                           debug=bool(args.glb or args.show))
+    if args.glb:
+        Path(args.glb).write_bytes(result.debug_glb)
+    if args.show:
+        from scenegrasp.bench.report import draw_scene
+
+        draw_scene(result.debug_glb, Path(args.show), f"{args.frame}: {args.method}, {len(result.grasps)} grasp(s)")
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
     else:
@@ -299,6 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")
+    p.add_argument("--keep-debug", type=int, default=20, help="how many of the last debug answers /viewer can show (0: none)")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("plan", help="plan grasps for one frame file")
@@ -311,6 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--no-reach", action="store_true", help="skip the arm's reachability check")
     p.add_argument("--cell", help="JSON file of the cell (the request's `cell`); default: the frame's own, else the robot base frame")
+    p.add_argument("--glb", help="write the scene the planner saw (binary glTF, world frame) to this file")
+    p.add_argument("--show", help="draw the scene the planner saw from two viewpoints into this PNG")
     p.add_argument("--json", action="store_true", help="print the wire contract's JSON answer")
     p.set_defaults(func=cmd_plan)
 

@@ -88,7 +88,8 @@ def _request_model(req: planner_pb2.PlanRequest) -> PlanRequestModel:
                            "cx_px": req.intrinsics.cx_px, "cy_px": req.intrinsics.cy_px},
             "camera_pose": _pose(req.camera_pose),
             "method": _enum(METHODS, req.method, "method"), "max_grasps": req.max_grasps or 10,
-            "options": {"seed": req.options.seed, "sag_network": _enum(NETWORKS, req.options.sag_network, "options.sag_network")}}
+            "options": {"seed": req.options.seed, "sag_network": _enum(NETWORKS, req.options.sag_network, "options.sag_network"),
+                        "debug": req.options.debug}}
     if req.HasField("cell"):
         body["cell"] = _cell(req.cell)
     try:
@@ -121,7 +122,8 @@ def _response(answer: dict) -> planner_pb2.PlanResponse:
         object_count=d["object_count"], candidates_per_view=d["candidates_per_view"],
         dropped_collision_count=d["dropped_collision_count"], dropped_reach_count=d["dropped_reach_count"], empty_stage=d["empty_stage"])
     return planner_pb2.PlanResponse(grasps=grasps, objects=objects, timings_ms=answer["timings_ms"],
-                                    model=answer["model"], request_id=answer["request_id"], diagnostics=diagnostics)
+                                    model=answer["model"], request_id=answer["request_id"], diagnostics=diagnostics,
+                                    debug_glb=answer.get("debug_glb", b""))
 
 
 class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):

@@ -1,5 +1,5 @@
 """The HTTP front door (FastAPI): POST /v2/plan (and the deprecated /v1/plan), /healthz,
-/readyz, /metrics, /docs.
+/readyz, /metrics, /docs, and the /viewer page of the scenes kept from debug answers.
 
 Thin: it decodes and validates the multipart parts (api/schemas.py), hands the plan to the
 service's worker and awaits it without blocking the event loop. Errors are
@@ -12,12 +12,15 @@ logged 500 and the server goes on serving.
 from __future__ import annotations
 
 import asyncio
+import base64
 import logging
 import time
 import uuid
+from pathlib import Path
 
 from fastapi import FastAPI, File, Form, Request, UploadFile
-from fastapi.responses import JSONResponse, PlainTextResponse
+from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response
+from fastapi.staticfiles import StaticFiles
 from prometheus_client import generate_latest
 
 from scenegrasp.api.errors import outcome_of
@@ -26,6 +29,7 @@ from scenegrasp.api.service import PlannerService
 from scenegrasp.api.v1 import answer_to_v1, field_to_v1, request_from_v1
 
 log = logging.getLogger("scenegrasp.http")
+VIEWER_DIR = Path(__file__).resolve().parent / "viewer"  # the /viewer page, three.js vendored (scripts/vendor_three.sh)
 
 
 def _error(status: int, field: str, message: str, request_id: str) -> JSONResponse:
@@ -87,7 +91,7 @@ def create_app(service: PlannerService) -> FastAPI:
     async def plan(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
                    request: str = Form(..., description="JSON of PlanRequestModel: intrinsics, camera_pose, method, max_grasps, options")):
         """Ranked 6-DoF grasps on one depth frame (the v2 contract; proto/scenegrasp/v2/planner.proto has the same names)."""
-        return await run_plan(http_request, depth, request, parse_request_json, lambda answer: answer)
+        return await run_plan(http_request, depth, request, parse_request_json, _with_base64_glb)
 
     @app.post("/v1/plan", deprecated=True)
     async def plan_v1(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
@@ -95,4 +99,32 @@ def create_app(service: PlannerService) -> FastAPI:
         """The v1 contract, kept readable: the v1 request in, the v1 names out."""
         return await run_plan(http_request, depth, request, request_from_v1, answer_to_v1, field_to_v1)
 
+    @app.get("/viewer", include_in_schema=False)
+    async def viewer_page():
+        return RedirectResponse("/viewer/")
+
+    @app.get("/viewer/answers")
+    async def debug_answers():
+        """The answers kept for the viewer (`serve --keep-debug N`), newest first."""
+        return [{k: v for k, v in a.items() if k != "glb"} for a in list(service.debug_answers)]
+
+    @app.get("/viewer/answers/{request_id}.glb")
+    async def debug_answer(request_id: str):
+        for a in list(service.debug_answers):
+            if a["request_id"] == request_id:
+                return Response(a["glb"], media_type="model/gltf-binary")
+        return _error(404, "request_id", f"no kept debug answer {request_id!r}", request_id)
+
+    app.mount("/viewer", StaticFiles(directory=VIEWER_DIR, html=True), name="viewer")
     return app
+
+
+def _with_base64_glb(answer: dict) -> dict:
+    """The v2 JSON answer: the debug scene (bytes) as base64 text in ``debug_glb_base64``. Base64
+    in the one JSON body, rather than a second multipart part, so that every JSON client reads
+    the whole answer in one go; it costs a third more bytes on a debug answer only."""
+    if "debug_glb" not in answer:
+        return answer
+    out = dict(answer)
+    out["debug_glb_base64"] = base64.b64encode(out.pop("debug_glb")).decode()
+    return out

@@ -80,6 +80,7 @@ class OptionsModel(BaseModel):
     seed: int = Field(0, ge=0, lt=2**63, description="seeds the views' noise and the Monte-Carlo dropout: same request, same answer")
     sag_network: Literal["all", "top"] = Field("all", description="the grasp network SAG uses: hemisphere-trained (all) or top-trained")
     timeout_s: float = Field(60.0, gt=0, le=600, description="answer 504 after this long")
+    debug: bool = Field(False, description="add the scene the planner saw, a binary glTF (GLB), as debug_glb_base64")
 
 
 def _rigid_pose(pose: PoseModel | None) -> np.ndarray:
@@ -108,6 +109,13 @@ class WorkspaceModel(BaseModel):
     min_m: list[float] = Field(min_length=3, max_length=3, description="the box's low corner, m")
     max_m: list[float] = Field(min_length=3, max_length=3, description="the box's high corner, m")
     pose: PoseModel | None = Field(None, description="box to world (unset: the box is axis-aligned in the world)")
+
+    @field_validator("min_m")
+    @classmethod
+    def _finite(cls, value: list[float]) -> list[float]:
+        if not np.all(np.isfinite(value)):
+            raise ValueError("must hold finite numbers")
+        return value
 
     @field_validator("max_m")
     @classmethod

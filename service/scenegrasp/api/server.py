@@ -36,13 +36,14 @@ def configure_logging() -> None:
 
 
 def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0",
-          cell: Cell | None = None) -> None:
-    """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default: ``Cell()``)."""
+          cell: Cell | None = None, keep_debug: int = 20) -> None:
+    """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default:
+    ``Cell()``); the last ``keep_debug`` debug answers are kept for /viewer."""
     from grpc_health.v1 import health_pb2
 
     configure_logging()
     log = logging.getLogger("scenegrasp.server")
-    service = PlannerService(device, cell=cell)
+    service = PlannerService(device, keep_debug=keep_debug, cell=cell)
     grpc_server, health_servicer = start_grpc(service, grpc_port, "[::]" if host in ("0.0.0.0", "::") else host)
 
     def mark_serving() -> None:

@@ -15,6 +15,7 @@ import logging
 import threading
 import time
 import uuid
+from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
@@ -45,8 +46,11 @@ def resolve_device(device: str) -> str:
 
 
 class PlannerService:
-    def __init__(self, device: str = "auto", load: bool = True, **pipeline_kwargs):
+    """``keep_debug``: how many of the last answers that asked for debug the viewer can show (0: none kept)."""
+
+    def __init__(self, device: str = "auto", load: bool = True, keep_debug: int = 0, **pipeline_kwargs):
         self.device = resolve_device(device)
+        self.debug_answers: deque[dict] = deque(maxlen=max(keep_debug, 0))  # newest first
         self.pipeline = None
         self.ready = threading.Event()
         self.load_error: str | None = None
@@ -90,7 +94,7 @@ class PlannerService:
         t0 = time.perf_counter()
         try:
             result = self.pipeline.plan(frame, request.method, request.max_grasps, request.options.seed,
-                                        request.options.sag_network)
+                                        request.options.sag_network, debug=request.options.debug)
         finally:
             self.queue.dec()
         seconds = time.perf_counter() - t0
@@ -98,6 +102,11 @@ class PlannerService:
             if stage != "total":
                 self.stage.labels(stage).observe(ms / 1000)
         answer = result.to_dict() | {"request_id": request_id}
+        if result.debug_glb is not None:
+            answer["debug_glb"] = result.debug_glb  # bytes: each front door encodes it
+            if self.debug_answers.maxlen:
+                self.debug_answers.appendleft({"request_id": request_id, "method": request.method, "grasps": len(result.grasps),
+                                               "objects": len(result.objects), "glb": result.debug_glb})
         log.info("plan", extra={"fields": {"request_id": request_id, "transport": transport, "method": request.method,
                                            "grasps": len(result.grasps), "objects": len(result.objects),
                                            "seconds": round(seconds, 3)}})

@@ -84,4 +84,4 @@ def answer_to_v1(answer: dict) -> dict:
                "view": g["view"]["name"]} for g in answer["grasps"]]
     objects = [{"id": o["id"], "points": o["point_count"], "centroid": o["centroid_m"],
                 "bounds": [o["bounds_min_m"], o["bounds_max_m"]]} for o in answer["objects"]]
-    return answer | {"grasps": grasps, "objects": objects}
+    return {k: v for k, v in answer.items() if k != "debug_glb"} | {"grasps": grasps, "objects": objects}

@@ -62,4 +62,4 @@ def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", 
                         "grasps": len(answer.grasps), "objects": len(answer.objects),
                         **{f"{s}_ms": round(float(np.median(v)), 1) for s, v in stages.items()}}
         client.close()
-    return results
+    return {"url": url, "repeats": repeats, "results": results}

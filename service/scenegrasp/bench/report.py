@@ -234,3 +234,46 @@ def draw_view(path: Path, frame, grasp, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def _node_colour(name: str):
+    """A line's colour by its debug-scene node name (core/debug_scene.py)."""
+    if name.startswith("grasp_"):
+        score = float(name.rsplit("_", 1)[1]) / 100  # hundredths
+        return (1 - np.clip(score, 0, 1), 0.2 + 0.7 * np.clip(score, 0, 1), 0.15)
+    return {"camera": "orange", "workspace": "royalblue", "robot": "k"}.get(name.split("_")[0], "grey")
+
+
+def draw_scene(glb: bytes, path: Path, title: str = "") -> None:
+    """The debug scene (core/debug_scene.py, a GLB) drawn from two viewpoints, oblique and top,
+    as a PNG: points, completed meshes' vertices, grasp wireframes and cameras in their colours."""
+    import trimesh
+
+    scene = trimesh.load(trimesh.util.wrap_as_stream(glb), file_type="glb")
+    fig = plt.figure(figsize=(12, 5.5))
+    for k, (elev, azim) in enumerate(((30, -60), (89, -90))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        for name in scene.graph.nodes_geometry:
+            transform, geom_name = scene.graph[name]
+            geom = scene.geometry[geom_name]
+            if isinstance(geom, trimesh.PointCloud):
+                pts = transform_points(transform, geom.vertices)
+                ax.scatter(*pts.T, c=np.asarray(geom.colors)[:, :3] / 255, s=0.3, depthshade=False)
+            elif isinstance(geom, trimesh.Trimesh) and not name.startswith("table"):
+                pts = transform_points(transform, geom.vertices[:: max(1, len(geom.vertices) // 1500)])
+                colours = np.asarray(geom.visual.vertex_colors)[:: max(1, len(geom.vertices) // 1500), :3] / 255
+                ax.scatter(*pts.T, c=colours, s=1, depthshade=False)
+            elif isinstance(geom, trimesh.path.Path3D) and not name.startswith("dropped"):
+                colour = _node_colour(name)
+                for entity in geom.entities:
+                    ax.plot(*transform_points(transform, geom.vertices[entity.points]).T, color=colour, lw=0.8)
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_box_aspect((1, 1, 1))
+        lo, hi = scene.bounds
+        centre, half = (lo + hi) / 2, max(hi - lo) / 2
+        ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
+               zlim=(centre[2] - half, centre[2] + half), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

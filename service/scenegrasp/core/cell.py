@@ -14,12 +14,12 @@ So no answer depends on which world frame the caller chose; the grasps are turne
 world at the end. The simulated benchmark's cell (table top z = 0, workspace at the origin, the
 base 60 cm behind it on -y facing +y) has the identity as its cell frame.
 
-The table estimate ("auto"): RANSAC plane fits (open3d's segment_plane, seeded, so the same
-points give the same plane) on an evenly strided subset of the workspace's points, inliers
-counted on all of them; of the planes within MAX_TABLE_TILT of
-the world's up (z) direction with at least MIN_TABLE_POINTS inliers, the lowest one that holds at
-least LOWER_PLANE_SHARE of the largest one's inliers (a big box top is not the table), refined by a
-least-squares fit to its inliers and turned to face the camera.
+The table estimate ("auto"): seeded RANSAC plane fits (_ransac_plane) on an evenly strided
+subset of the workspace's points, so the same points give the same plane in any world frame,
+inliers counted on all of them; of the planes within MAX_TABLE_TILT of the robot base's z axis
+with at least MIN_TABLE_POINTS inliers, the lowest one that holds at least LOWER_PLANE_SHARE of
+the largest one's inliers (a big box top is not the table), refined by a least-squares fit to
+its inliers and turned to face the camera.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ MIN_TABLE_POINTS = 500
 LOWER_PLANE_SHARE = 0.2
 TABLE_CANDIDATES = 4  # RANSAC rounds, each on the points the planes found before left over
 RANSAC_ITERATIONS = 200
+REFINE_POINTS = 20000  # the least-squares refinement uses about this many of a plane's inliers (strided)
 RANSAC_POINTS = 5000  # the fits run on about this many of the workspace's points, the inliers are counted on all
 
 
@@ -61,7 +62,10 @@ class Box:
     def contains(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: which world points (N, 3) lie strictly inside."""
         local = transform_points(invert(self.pose), points) if not np.array_equal(self.pose, np.eye(4)) else points
-        return np.all((local > self.lo) & (local < self.hi), axis=1)
+        inside = (local[:, 0] > self.lo[0]) & (local[:, 0] < self.hi[0])  # axis by axis: 5x faster than one (N, 3) test
+        for k in (1, 2):
+            inside &= (local[:, k] > self.lo[k]) & (local[:, k] < self.hi[k])
+        return inside
 
     @property
     def centre(self) -> np.ndarray:
@@ -73,17 +77,18 @@ class Box:
 class Table:
     """The support plane: ``plane`` (4,) [a, b, c, d] with a x + b y + c z + d = 0 in the world,
     unit normal towards the camera; ``source`` "auto", "height" or "plane"; for "auto" the RANSAC
-    inliers and their RMS distance (m)."""
+    inliers and their RMS distance (m); its tilt from the robot base's z axis."""
 
     plane: np.ndarray
     source: str
     inliers: int = 0
     rms_m: float = 0.0
+    tilt_deg: float = 0.0  # the normal's angle to the robot base's z axis
 
     def to_dict(self) -> dict:
-        """The answer's ``diagnostics.table`` (tilt_deg: the normal's angle to the world's z)."""
+        """The answer's ``diagnostics.table``."""
         return {"plane": [float(v) for v in self.plane], "source": self.source, "inlier_count": self.inliers,
-                "rms_m": round(self.rms_m, 5), "tilt_deg": round(float(np.degrees(np.arccos(np.clip(self.plane[2], -1, 1)))), 3)}
+                "rms_m": round(self.rms_m, 5), "tilt_deg": round(self.tilt_deg, 3)}
 
 
 @dataclass(frozen=True)
@@ -156,45 +161,61 @@ def pose_matrix(pose: dict) -> np.ndarray:
 def find_table(cell: Cell, points: np.ndarray, camera_position: np.ndarray) -> Table:
     """The support plane of ``cell``: given, or estimated from the workspace's world points (N, 3).
     PlanInputError when the camera is under the given plane, or when no plane is found."""
+    up = np.asarray(cell.robot_base, float)[:3, 2]
     if isinstance(cell.table, str):
-        return _estimate_table(points, camera_position)
+        return _estimate_table(points, camera_position, up)
     plane = np.array([0.0, 0.0, 1.0, -float(cell.table)]) if np.isscalar(cell.table) else np.asarray(cell.table, float)
     plane = plane / np.linalg.norm(plane[:3])
     if plane[:3] @ camera_position + plane[3] <= 0:
         raise PlanInputError("cell.table", f"the camera at {np.round(camera_position, 3).tolist()} m is not above the table plane "
                                            f"{np.round(plane, 4).tolist()}: is the plane's normal up, and the camera pose camera-to-world?")
-    return Table(plane, "height" if np.isscalar(cell.table) else "plane")
+    return Table(plane, "height" if np.isscalar(cell.table) else "plane", tilt_deg=_angle_deg(plane[:3], up))
 
 
-def _estimate_table(points: np.ndarray, camera_position: np.ndarray) -> Table:
-    import open3d as o3d
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
 
+
+def _ransac_plane(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices of the inliers (within TABLE_DISTANCE) of the plane through three of ``points``
+    (N, 3) that has the most, over RANSAC_ITERATIONS random triples. Written here rather than
+    taken from open3d's segment_plane, whose threads pick different planes from the same points
+    and seed (3 planes in 6 calls, seen here), while the same request must give the same answer."""
+    triples = points[rng.integers(0, len(points), (RANSAC_ITERATIONS, 3))]  # (I, 3, 3)
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    lengths = np.linalg.norm(normals, axis=1)
+    normals = normals / np.where(lengths > 0, lengths, 1.0)[:, None]
+    offsets = -np.sum(normals * triples[:, 0], axis=1)
+    counts = np.sum(np.abs(points @ normals.T + offsets) < TABLE_DISTANCE, axis=0) * (lengths > 1e-12)
+    best = int(np.argmax(counts))
+    return np.flatnonzero(np.abs(points @ normals[best] + offsets[best]) < TABLE_DISTANCE)
+
+
+def _estimate_table(points: np.ndarray, camera_position: np.ndarray, up: np.ndarray) -> Table:
     sample = points[:: max(1, len(points) // RANSAC_POINTS)]  # an evenly strided subset: the same points give the same plane
     candidates, rest = [], np.arange(len(sample))
-    o3d.utility.random.seed(0)
+    rng = np.random.default_rng(0)
     for _ in range(TABLE_CANDIDATES):
         if len(rest) < 3:
             break
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample[rest]))
-        _, found = cloud.segment_plane(TABLE_DISTANCE, 3, RANSAC_ITERATIONS)
-        found = rest[np.asarray(found, int)]
+        found = rest[_ransac_plane(sample[rest], rng)]
         plane = _refined(sample[found], camera_position)
         inliers = np.flatnonzero(np.abs(points @ plane[:3] + plane[3]) < TABLE_DISTANCE)
-        if len(inliers) >= MIN_TABLE_POINTS and np.arccos(min(1.0, abs(plane[2]))) <= MAX_TABLE_TILT and plane[2] > 0:
-            plane = _refined(points[inliers], camera_position)
+        if len(inliers) >= MIN_TABLE_POINTS and plane[:3] @ up >= np.cos(MAX_TABLE_TILT):
+            plane = _refined(points[inliers[:: max(1, len(inliers) // REFINE_POINTS)]], camera_position)
             candidates.append((plane, inliers))
         rest = np.setdiff1d(rest, found, assume_unique=True)
     if not candidates:
         raise PlanInputError("camera_pose", f"no table in the workspace: no plane of {MIN_TABLE_POINTS} or more points within "
-                                            f"{np.degrees(MAX_TABLE_TILT):.0f} deg of level below the camera among the "
-                                            f"{len(points)} points there. Is the camera pose camera-to-world with OpenCV axes "
+                                            f"{np.degrees(MAX_TABLE_TILT):.0f} deg of level (the robot base's z) below the camera "
+                                            f"among the {len(points)} points there. Is the camera pose camera-to-world with OpenCV axes "
                                             "(x right, y down, z forward), in the frame of the workspace (default: the robot base)?")
     largest = max(len(i) for _, i in candidates)
     centre = points.mean(axis=0)
     usable = [(p, i) for p, i in candidates if len(i) >= LOWER_PLANE_SHARE * largest]
     plane, inliers = min(usable, key=lambda c: -(c[0][:3] @ centre + c[0][3]))  # lowest: the centre highest above it
     rms = float(np.sqrt(np.mean((points[inliers] @ plane[:3] + plane[3]) ** 2)))
-    return Table(plane, "auto", len(inliers), rms)
+    return Table(plane, "auto", len(inliers), rms, _angle_deg(plane[:3], up))
 
 
 def _refined(points: np.ndarray, camera_position: np.ndarray) -> np.ndarray:
@@ -207,17 +228,22 @@ def _refined(points: np.ndarray, camera_position: np.ndarray) -> np.ndarray:
     return np.r_[normal, -normal @ centre]
 
 
-def cell_frame(table: Table, box: Box, robot_base: np.ndarray, camera_position: np.ndarray) -> np.ndarray:
+def cell_frame(table: Table, box: Box, robot_base: np.ndarray) -> np.ndarray:
     """(4, 4) T_world_cell: z the table's normal, origin the workspace centre dropped onto the
-    table, y the robot's forward direction along the table (base towards the workspace centre;
-    from the camera where the base stands over the centre)."""
+    table, y the robot's forward direction along the table: from the base towards the workspace
+    centre, or, where the base stands over the centre, the base's own x axis along the table.
+    PlanInputError when neither lies along the table (a base axis along the table's normal)."""
     z = table.plane[:3]
     centre = box.centre
     origin = centre - (z @ centre + table.plane[3]) * z
-    for start in (np.asarray(robot_base)[:3, 3], camera_position, centre - np.array([0.0, 1.0, 0.0])):
-        forward = (origin - start) - ((origin - start) @ z) * z
-        if np.linalg.norm(forward) > 0.05:
+    base = np.asarray(robot_base, float)
+    for direction in (origin - base[:3, 3], base[:3, 0]):
+        forward = direction - (direction @ z) * z
+        if np.linalg.norm(forward) > 0.05 * max(1.0, np.linalg.norm(direction)):
             break
+    else:
+        raise PlanInputError("cell.robot_base", "the robot base stands over the workspace centre with its x axis along the "
+                                                "table's normal: no forward direction along the table")
     y = forward / np.linalg.norm(forward)
     pose = np.eye(4)
     pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = np.cross(y, z), y, z, origin

@@ -30,7 +30,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from scenegrasp.core.camera import backproject
+from scenegrasp.core.camera import backproject_valid
 from scenegrasp.core.cell import Cell, Table, cell_frame, find_table
 from scenegrasp.core.frame import Frame
 from scenegrasp.core.geometry import invert, transform_points
@@ -52,9 +52,8 @@ NESTED_FRACTION = 0.5
 
 def world_points(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) world points of every valid pixel and their (N, 2) pixel coordinates (row, col)."""
-    pts = backproject(frame.depth, frame.intrinsics)
-    valid = frame.depth > 0
-    return transform_points(frame.camera_pose, pts[valid].astype(np.float64)), np.argwhere(valid)
+    pts, pixels = backproject_valid(frame.depth, frame.intrinsics)
+    return transform_points(frame.camera_pose, pts.astype(np.float64)), pixels
 
 
 @dataclass(frozen=True)
@@ -78,11 +77,11 @@ def locate(frame: Frame, cell: Cell) -> Located:
     pts, pix = pts[inside], pix[inside]
     camera = frame.camera_pose[:3, 3]
     table = find_table(cell, pts, camera)
-    pose = cell_frame(table, box, cell.robot_base, camera)
-    if not np.array_equal(pose, np.eye(4)):
-        pts = transform_points(invert(pose), pts)
-    keep = (pts[:, 2] > TABLE_MARGIN) & (pts[:, 2] < MAX_HEIGHT)
-    return Located(pts[keep], pix[keep], pose, table, int(inside.sum()))
+    pose = cell_frame(table, box, cell.robot_base)
+    height = pts[:, 2] if np.array_equal(pose, np.eye(4)) else pts @ pose[:3, 2] - pose[:3, 2] @ pose[:3, 3]
+    keep = (height > TABLE_MARGIN) & (height < MAX_HEIGHT)
+    pts = pts[keep] if np.array_equal(pose, np.eye(4)) else transform_points(invert(pose), pts[keep])
+    return Located(pts, pix[keep], pose, table, int(inside.sum()))
 
 
 def object_points(frame: Frame, cell: Cell) -> tuple[np.ndarray, np.ndarray]:

@@ -22,15 +22,16 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import trimesh
 
 from scenegrasp.core.cell import Cell
+from scenegrasp.core.completion.complete import Completion, spread_at
+from scenegrasp.core.debug_scene import glb, planner_scene
 from scenegrasp.core.frame import Frame
 from scenegrasp.core.geometry import invert, transform_points
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, rank
-from scenegrasp.core.perception import locate, segment, touching_groups
+from scenegrasp.core.perception import Located, locate, segment, touching_groups
 from scenegrasp.core.views import render_views
 
 METHODS = ("baseline", "stg", "sag")
@@ -61,11 +62,41 @@ class PlanResult:
     timings_ms: dict[str, float] = field(default_factory=dict)
     model: dict[str, str] = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
+    debug_glb: bytes | None = None  # the scene the planner saw (plan(debug=True)); not in to_dict
 
     def to_dict(self) -> dict:
         return {"grasps": [g.to_dict() for g in self.grasps], "objects": [o.to_dict() for o in self.objects],
                 "timings_ms": {k: round(v, 2) for k, v in self.timings_ms.items()}, "model": self.model,
                 "diagnostics": self.diagnostics}
+
+
+@dataclass
+class Seen:
+    """What a debug plan keeps of its stages (cell frame), to draw the scene the planner saw."""
+
+    located: Located
+    cell: Cell
+    regions: list[np.ndarray]
+    completions: dict[int, Completion] = field(default_factory=dict)
+    camera_pose: np.ndarray | None = None  # the input camera in the cell frame
+    views: list = field(default_factory=list)
+    dropped: dict[str, list[Grasp]] = field(default_factory=dict)
+
+    def scene(self, grasps: list[Grasp]):
+        """The debug scene in the world frame; ``grasps``: the answer's (already in the world)."""
+        pose = self.located.cell_pose
+        points = self.located.points
+        labels = np.zeros(len(points), np.int64)
+        for k, r in enumerate(self.regions):
+            labels[r] = k + 1
+        meshes, spreads = {}, {}
+        for k, c in self.completions.items():
+            spreads[k] = spread_at(c, c.mesh.vertices, self.camera_pose)
+            meshes[k] = c.mesh.copy().apply_transform(pose)
+        views = [(v.name, pose @ v.camera_pose, v.intrinsics) for v in self.views]
+        dropped = {stage: [replace(g, pose=pose @ g.pose) for g in gs] for stage, gs in self.dropped.items()}
+        return planner_scene(transform_points(pose, points), labels, self.located.table.plane, self.cell.box(), meshes,
+                             spreads, views, grasps, dropped, self.cell.robot_base)
 
 
 class StageClock:
@@ -109,10 +140,11 @@ class GraspPipeline:
         self.completion_model = completion_model
 
     def plan(self, frame: Frame, method: str = "stg", max_grasps: int = 10, seed: int = 0,
-             sag_network: str = "all", cell: Cell | None = None) -> PlanResult:
+             sag_network: str = "all", cell: Cell | None = None, debug: bool = False) -> PlanResult:
         """Ranked grasps in the world frame for ``frame`` by ``method`` (baseline, stg or sag) in
         ``cell`` (default: the frame's own, else the pipeline's). ``seed`` seeds the views' noise and the Monte-Carlo
-        dropout (torch's global generator): same frame and seed, same answer. PlanInputError
+        dropout (torch's global generator): same frame and seed, same answer. With ``debug``, the
+        result's ``debug_glb`` is the scene the planner saw (core/debug_scene.py). PlanInputError
         (core/cell.py) when the frame cannot be placed in the cell."""
         import torch
 
@@ -134,32 +166,40 @@ class GraspPipeline:
         regions = segment(points, frame.camera_pose[:3, 3])
         clock.lap("segment")
         diagnostics["object_count"] = len(regions)
+        seen = Seen(located, cell, regions) if debug else None
         if not regions:
-            return self._result([], [], clock, diagnostics, located.cell_pose, "table" if not len(points) else "segment")
+            return self._result([], [], clock, diagnostics, located.cell_pose, "table" if not len(points) else "segment", seen)
         reach = self._arm(cell.robot).at(to_cell @ cell.robot_base) if self.check_reach else None
         if method == "baseline":
-            objects = [_found(k + 1, points[r]) for k, r in enumerate(regions)]
+            objects = [_found(k + 1, points[r], located.cell_pose) for k, r in enumerate(regions)]
             grasps = self._grasp_input_view(frame, pixels, regions)
             clock.lap("grasp")
             scene, centres = None, None
         else:
-            meshes = self._complete(points, regions, frame.camera_pose)
+            completions = self._complete(points, regions, frame.camera_pose)
+            meshes = {k: c.mesh for k, c in completions.items()}
             clock.lap("complete")
-            objects = [_found(k + 1, points[r], meshes.get(k + 1)) for k, r in enumerate(regions)]
+            objects = [_found(k + 1, points[r], located.cell_pose, meshes.get(k + 1)) for k, r in enumerate(regions)]
+            if seen:
+                seen.completions, seen.camera_pose = completions, frame.camera_pose
             if not meshes:
-                return self._result([], objects, clock, diagnostics, located.cell_pose, "complete")
-            scene, grasps = self._grasp_completed_scene(meshes, method, sag_network, seed, clock)
+                return self._result([], objects, clock, diagnostics, located.cell_pose, "complete", seen)
+            scene, grasps, views = self._grasp_completed_scene(meshes, method, sag_network, seed, clock)
+            if seen:
+                seen.views = views
             kept = sorted(meshes)
             groups = touching_groups(points, [regions[k - 1] for k in kept])
             centres = dict(zip(kept, centres_of_mass([meshes[k] for k in kept], groups)))  # own and group's, (2, 3) each
         for g in grasps:
             diagnostics["candidates_per_view"][g.view] = diagnostics["candidates_per_view"].get(g.view, 0) + 1
-        dropped: dict[str, int] = {}
+        dropped: dict[str, list[Grasp]] = {}
         ranked = rank(grasps, scene, reach, max_grasps, centres=centres, dropped=dropped)
-        diagnostics["dropped_collision_count"], diagnostics["dropped_reach_count"] = dropped["collision"], dropped["reach"]
+        diagnostics["dropped_collision_count"], diagnostics["dropped_reach_count"] = len(dropped["collision"]), len(dropped["reach"])
         clock.lap("rank")
-        empty = "" if ranked else "grasp" if not grasps else "collision" if dropped["collision"] == len(grasps) else "reach"
-        return self._result(ranked, objects, clock, diagnostics, located.cell_pose, empty)
+        if seen:
+            seen.dropped = dropped
+        empty = "" if ranked else "grasp" if not grasps else "collision" if len(dropped["collision"]) == len(grasps) else "reach"
+        return self._result(ranked, objects, clock, diagnostics, located.cell_pose, empty, seen)
 
     def _arm(self, robot: str) -> ArmReach:
         if robot not in self._arms:
@@ -175,21 +215,21 @@ class GraspPipeline:
         result = self.policies["top"].plan(frame.depth, frame.intrinsics, frame.camera_pose, mask, top_k=50, view="input")
         return [g for g in result.grasps if g.pose[2, 2] <= MAX_APPROACH_UP]
 
-    def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray) -> dict[int, trimesh.Trimesh]:
-        """Completed cell-frame mesh of each region by object id (1-based); regions whose
-        completion leaves nothing above the table are missing."""
-        meshes = {}
+    def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray) -> dict[int, Completion]:
+        """The completion (its mesh in the cell frame) of each region by object id (1-based);
+        regions whose completion leaves nothing above the table are missing."""
+        completions = {}
         for k, r in enumerate(regions):
-            mesh = self.completer.complete(points[r], camera_pose).mesh
-            if mesh is not None:
-                meshes[k + 1] = mesh
-        return meshes
+            completion = self.completer.complete(points[r], camera_pose)
+            if completion.mesh is not None:
+                completions[k + 1] = completion
+        return completions
 
     def _grasp_completed_scene(self, meshes: dict, method: str, sag_network: str, seed: int,
-                               clock: StageClock) -> tuple[SceneGeometry, list[Grasp]]:
+                               clock: StageClock) -> tuple[SceneGeometry, list[Grasp], list]:
         """The estimated scene (completed meshes and the table), its views (stg: top; sag: the
-        dodecahedron's upper half) with the paper's noise, and the grasp network's grasps on each,
-        their object ids those of ``meshes``."""
+        dodecahedron's upper half) with the paper's noise, the grasp network's grasps on each (their
+        object ids those of ``meshes``), and the views."""
         kept = sorted(meshes)
         scene = SceneGeometry([meshes[k] for k in kept], cast_table=True)
         views = render_views(scene, method, np.random.default_rng(seed))
@@ -201,32 +241,31 @@ class GraspPipeline:
                                  geometry=view.geometry)
             grasps += [replace(g, object_id=kept[g.object_id - 1]) for g in result.grasps]
         clock.lap("grasp")
-        return scene, grasps
+        return scene, grasps, views
 
     def _result(self, grasps: list[Grasp], objects: list[ObjectFound], clock: StageClock, diagnostics: dict,
-                cell_pose: np.ndarray, empty_stage: str) -> PlanResult:
-        """The answer in the world frame (grasps and objects turned back from the cell frame)."""
+                cell_pose: np.ndarray, empty_stage: str, seen: Seen | None = None) -> PlanResult:
+        """The answer in the world frame (grasps turned back from the cell frame; objects are already),
+        with the debug scene when ``seen`` was kept (its time is ``timings_ms["debug"]``, not in the total)."""
         timings = dict(clock.timings_ms)
         timings["total"] = sum(timings.values())
-        if not _identity(cell_pose):
-            grasps = [replace(g, pose=cell_pose @ g.pose) for g in grasps]
-            objects = [_moved(o, cell_pose) for o in objects]
-        return PlanResult(grasps, objects, timings, self.model, diagnostics | {"empty_stage": empty_stage})
+        grasps = [replace(g, pose=cell_pose @ g.pose) for g in grasps] if not _identity(cell_pose) else grasps
+        result = PlanResult(grasps, objects, timings, self.model, diagnostics | {"empty_stage": empty_stage})
+        if seen is not None:
+            t0 = time.perf_counter()
+            result.debug_glb = glb(seen.scene(grasps))
+            timings["debug"] = 1e3 * (time.perf_counter() - t0)
+        return result
 
 
 def _identity(pose: np.ndarray) -> bool:
     return np.array_equal(pose, np.eye(4))
 
 
-def _found(object_id: int, points: np.ndarray, mesh=None) -> ObjectFound:
-    """What the answer says of one region: its observed ``points`` (N, 3) and, when completed, its mesh."""
-    bounds = mesh.bounds if mesh is not None else np.stack([points.min(axis=0), points.max(axis=0)])
-    return ObjectFound(object_id, len(points), points.mean(axis=0).tolist(), np.asarray(bounds).tolist())
-
-
-def _moved(found: ObjectFound, pose: np.ndarray) -> ObjectFound:
-    """``found`` from the cell frame into the world: its centroid, and the world box around its bounds' corners."""
-    lo, hi = np.asarray(found.bounds)
-    corners = transform_points(pose, np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]))
-    centroid = transform_points(pose, np.asarray(found.centroid)[None])[0]
-    return replace(found, centroid=centroid.tolist(), bounds=[corners.min(axis=0).tolist(), corners.max(axis=0).tolist()])
+def _found(object_id: int, points: np.ndarray, cell_pose: np.ndarray, mesh=None) -> ObjectFound:
+    """What the answer says of one region, in the world: its observed ``points`` (N, 3, cell
+    frame) and, when completed, its mesh; bounds are the world's axis-aligned box around them."""
+    outline = mesh.vertices if mesh is not None else points
+    if not _identity(cell_pose):
+        points, outline = transform_points(cell_pose, points), transform_points(cell_pose, outline)
+    return ObjectFound(object_id, len(points), points.mean(axis=0).tolist(), [outline.min(axis=0).tolist(), outline.max(axis=0).tolist()])

@@ -31,12 +31,14 @@ SURFACE_INSET = 0.5  # voxels the level-0.5 surface is moved inwards (see occupa
 
 @dataclass
 class Completion:
-    """mesh: world-frame trimesh (None when nothing is left above the table); mean: (G, G, G)
-    occupancy probability averaged over the Monte-Carlo samples; framing: the grid's placement
-    in the camera frame."""
+    """mesh: world-frame trimesh (None when nothing is left above the table); mean and spread:
+    (G, G, G) occupancy probability averaged over the Monte-Carlo samples and its standard
+    deviation (what the debug scene colours each mesh by); framing: the grid's placement in
+    the camera frame."""
 
     mesh: trimesh.Trimesh | None
     mean: np.ndarray
+    spread: np.ndarray
     framing: Framing
     timings_ms: dict[str, float] = field(default_factory=dict)
 
@@ -64,6 +66,14 @@ def occupancy_mesh(occupancy: np.ndarray, framing: Framing, camera_pose: np.ndar
     return mesh
 
 
+def spread_at(completion: Completion, points_world: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+    """(N,) the Monte-Carlo spread of ``completion`` at world points (N, 3) (its nearest voxel; 0 outside the grid)."""
+    idx, inside = completion.framing.to_index(transform_points(invert(camera_pose), points_world))
+    out = np.zeros(len(points_world))
+    out[inside] = completion.spread[tuple(idx[inside].T)]
+    return out
+
+
 class ShapeCompleter:
     """A loaded completion network kept warm on ``device``."""
 
@@ -84,7 +94,7 @@ class ShapeCompleter:
         mean = probs.mean(axis=0)
         mesh = occupancy_mesh(mean, framing, camera_pose, table_z)
         t3 = time.perf_counter()
-        out = Completion(mesh, mean, framing)
+        out = Completion(mesh, mean, probs.std(axis=0), framing)
         out.timings_ms = {"voxelize": 1e3 * (t1 - t0), "network": 1e3 * (t2 - t1), "mesh": 1e3 * (t3 - t2)}
         return out
 

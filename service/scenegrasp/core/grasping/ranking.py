@@ -201,13 +201,13 @@ def centres_of_mass(meshes, groups: np.ndarray | None = None) -> np.ndarray:
 
 def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_grasps: int = 20,
          max_reach_checks: int = 80, centres: dict[int, np.ndarray] | None = None,
-         dropped: dict[str, int] | None = None) -> list[Grasp]:
+         dropped: dict[str, list[Grasp]] | None = None) -> list[Grasp]:
     """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to
     skip) and reachable by ``reach`` (or None to skip; the best ``max_reach_checks`` collision-free
     grasps are tried in one batch); a reachable twin replaces its grasp. ``grasps`` are not changed.
     With ``centres`` (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by quality -
     COM_WEIGHT x the distance to the farthest of their object's centres. ``dropped``, when given,
-    gets how many grasps each check dropped ("collision", "reach")."""
+    gets the grasps each check dropped ("collision", "reach")."""
     from scenegrasp.core.grasping.analytic import collision_free
 
     def score(g: Grasp) -> float:
@@ -216,17 +216,17 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
             return g.quality
         return g.quality - COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - np.reshape(centre, (-1, 3)), axis=1).max())
 
-    counts = {"collision": 0, "reach": 0}
+    lost: dict[str, list[Grasp]] = {"collision": [], "reach": []}
     ordered = sorted((replace(g, score=score(g)) for g in grasps), key=lambda g: -g.score)
     if scene is not None and ordered:
         free = collision_free(scene, np.array([g.pose for g in ordered]))
-        counts["collision"] = int(np.sum(~free))
+        lost["collision"] = [g for g, ok in zip(ordered, free) if not ok]
         ordered = [g for g, ok in zip(ordered, free) if ok]
     if reach is not None and ordered:
         candidates = ordered[:max_reach_checks]
         _, ok, used = reach.solutions(np.array([g.pose for g in candidates]))
-        counts["reach"] = int(np.sum(~ok))
+        lost["reach"] = [g for g, reached in zip(candidates, ok) if not reached]
         ordered = [replace(g, pose=pose) for g, reached, pose in zip(candidates, ok, used) if reached]
     if dropped is not None:
-        dropped.update(counts)
+        dropped.update(lost)
     return ordered[:max_grasps]

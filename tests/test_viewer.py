@@ -1,0 +1,76 @@
+"""The scene the planner saw: the debug GLB of an answer, and the /viewer page in a real,
+headless Chromium (Debian's package, installed by scripts/setup.sh)."""
+
+import base64
+import io
+import json
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import requests
+from PIL import Image
+
+from scenegrasp.api.server import loopback_server
+from scenegrasp.core.frame import Frame
+from scenegrasp.core.geometry import quat_xyzw
+
+DATA = Path(__file__).parent / "data"
+CHROMIUM = shutil.which("chromium")
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+         "--window-size=1000,700", "--virtual-time-budget=20000"]
+
+
+def glb_node_names(glb: bytes) -> list[str]:
+    """The node names of a binary glTF (its JSON chunk)."""
+    assert glb[:4] == b"glTF"
+    length = struct.unpack("<I", glb[12:16])[0]
+    return [n.get("name", "") for n in json.loads(glb[20:20 + length])["nodes"]]
+
+
+@pytest.fixture(scope="module")
+def debug_answer():
+    frame = Frame.load(DATA / "mustard_45.npz")
+    buf = io.BytesIO()
+    np.save(buf, frame.depth)
+    K, pose = frame.K, frame.camera_pose
+    body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
+            "camera_pose": {"position_m": pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(pose[:3, :3]).tolist()},
+            "method": "sag", "max_grasps": 5, "options": {"debug": True}, "cell": frame.cell.to_dict()}
+    with loopback_server(timeout_s=180) as server:
+        plain = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", buf.getvalue())},
+                              data={"request": json.dumps(body | {"options": {}})}, timeout=120).json()
+        answer = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", buf.getvalue())},
+                               data={"request": json.dumps(body)}, timeout=120).json()
+        yield server, answer, plain
+
+
+def test_debug_answer_carries_the_scene_with_named_layers(debug_answer):
+    _, answer, plain = debug_answer
+    assert "debug_glb_base64" not in plain and "debug" not in plain["timings_ms"]
+    names = glb_node_names(base64.b64decode(answer["debug_glb_base64"]))
+    assert {"points", "table", "workspace", "object_1", "camera_top", "camera_side0", "robot_base_z"} <= set(names)
+    kept = [n for n in names if n.startswith("grasp_")]
+    assert len(kept) == len(answer["grasps"]) and kept[0].endswith(f"_score_{round(100 * answer['grasps'][0]['score'])}")
+    d = answer["diagnostics"]
+    assert ("dropped_collision" in names) == (d["dropped_collision_count"] > 0) and ("dropped_reach" in names) == (d["dropped_reach_count"] > 0)
+    assert [g["pose"] for g in answer["grasps"]] == [g["pose"] for g in plain["grasps"]]  # debug changes no grasp
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (scripts/setup.sh installs it)")
+def test_viewer_page_shows_the_last_debug_answer_in_chromium(debug_answer, tmp_path):
+    server, answer, _ = debug_answer
+    kept = requests.get(f"{server['url']}/viewer/answers").json()
+    assert kept[0]["request_id"] == answer["request_id"] and "glb" not in kept[0]
+    flags = [CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}"]
+    dom = subprocess.run(flags + ["--dump-dom", f"{server['url']}/viewer/"], capture_output=True, text=True, timeout=120).stdout
+    shown = dom.split('<pre id="nodes">')[1].split("</pre>")[0].split()
+    assert shown == glb_node_names(base64.b64decode(answer["debug_glb_base64"]))
+    shot = tmp_path / "viewer.png"
+    subprocess.run(flags + [f"--screenshot={shot}", f"{server['url']}/viewer/"], capture_output=True, timeout=120, check=True)
+    canvas = np.asarray(Image.open(shot).convert("RGB"))[:, 300:]  # right of the side panel
+    assert canvas.std() > 20 and len(np.unique(canvas.reshape(-1, 3), axis=0)) > 50  # a drawn scene, not a blank canvas
