@@ -31,8 +31,9 @@ from scenegrasp_client import PlannerClient
 frame = Frame.load(sys.argv[1])
 with loopback_server(timeout_s=300) as server:
     for url in (server["url"], f"grpc://{server['grpc']}"):
-        answer = PlannerClient(url).plan(frame.depth, frame.K, frame.camera_pose, method="stg", max_grasps=3)
-        assert answer.grasps, f"no grasp from {url}"
+        answer = PlannerClient(url).plan(frame.depth, frame.K, frame.camera_pose, method="stg", max_grasps=3,
+                                         cell=frame.cell.to_dict())  # the simulator's cell, which the frame file carries
+        assert answer.grasps, f"no grasp from {url}: {answer.diagnostics}"
         best = answer.grasps[0]
         print(f"{url}: {len(answer.grasps)} grasps in {answer.timings_ms['total']:.0f} ms; best quality {best.quality:.2f} "
               f"at {best.pose[:3, 3].round(3).tolist()} m, width {best.width * 1000:.0f} mm")
