@@ -112,3 +112,12 @@ def test_scene_in_the_robot_base_frame_plans_with_no_cell_and_a_cell_file_moves_
     (tmp_path / "bad.json").write_text('{"table": {"height_m": "low"}}')
     assert main(["plan", str(sim), "--cell", str(tmp_path / "bad.json")]) == 2
     assert "cell.table" in capsys.readouterr().err
+
+
+def test_plan_writes_the_scene_it_saw(tmp_path, capsys):
+    from pathlib import Path
+
+    frame = Path(__file__).parent / "data" / "mustard_45.npz"
+    assert main(["plan", str(frame), "--glb", str(tmp_path / "scene.glb"), "--show", str(tmp_path / "scene.png")]) == 0
+    assert (tmp_path / "scene.glb").read_bytes()[:4] == b"glTF"
+    assert (tmp_path / "scene.png").stat().st_size > 20000 and "debug" in capsys.readouterr().out

@@ -41,7 +41,7 @@ def debug_answer():
     body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
             "camera_pose": {"position_m": pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(pose[:3, :3]).tolist()},
             "method": "sag", "max_grasps": 5, "options": {"debug": True}, "cell": frame.cell.to_dict()}
-    with loopback_server(timeout_s=180) as server:
+    with loopback_server(timeout_s=180, keep_debug=5) as server:
         plain = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", buf.getvalue())},
                               data={"request": json.dumps(body | {"options": {}})}, timeout=120).json()
         answer = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", buf.getvalue())},
@@ -61,15 +61,45 @@ def test_debug_answer_carries_the_scene_with_named_layers(debug_answer):
     assert [g["pose"] for g in answer["grasps"]] == [g["pose"] for g in plain["grasps"]]  # debug changes no grasp
 
 
+def test_debug_scene_is_in_the_world_frame_of_the_answer(debug_answer):
+    """The scene's completed mesh spans the answer's object bounds and its best grasp's gripper
+    sits at the answer's best grasp, in the request's world frame; the gRPC client gets the same scene."""
+    import trimesh
+
+    from scenegrasp_client import PlannerClient
+
+    server, answer, _ = debug_answer
+    glb = base64.b64decode(answer["debug_glb_base64"])
+    scene = trimesh.load(trimesh.util.wrap_as_stream(glb), file_type="glb")
+
+    def world_vertices(node: str) -> np.ndarray:
+        transform, geometry = scene.graph[node]
+        return trimesh.transform_points(scene.geometry[geometry].vertices, transform)
+
+    obj = world_vertices("object_1")
+    assert np.allclose([obj.min(axis=0), obj.max(axis=0)], [answer["objects"][0]["bounds_min_m"], answer["objects"][0]["bounds_max_m"]],
+                       atol=1e-4)
+    best = next(n for n in scene.graph.nodes_geometry if n.startswith("grasp_0_"))
+    tips = world_vertices(best)
+    centre = np.array(answer["grasps"][0]["pose"]["position_m"])
+    assert np.linalg.norm(tips.mean(axis=0) - centre) < 0.08 and np.min(np.linalg.norm(tips - centre, axis=1)) < 0.05
+    frame = Frame.load(DATA / "mustard_45.npz")
+    over_grpc = PlannerClient(f"grpc://{server['grpc']}").plan(frame.depth, frame.K, frame.camera_pose, method="sag", max_grasps=5,
+                                                                cell=frame.cell.to_dict(), debug=True)
+    assert glb_node_names(over_grpc.debug_glb) == glb_node_names(glb)
+    assert requests.get(f"{server['url']}/viewer/answers/nope.glb").status_code == 404
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (scripts/setup.sh installs it)")
 def test_viewer_page_shows_the_last_debug_answer_in_chromium(debug_answer, tmp_path):
     server, answer, _ = debug_answer
     kept = requests.get(f"{server['url']}/viewer/answers").json()
-    assert kept[0]["request_id"] == answer["request_id"] and "glb" not in kept[0]
+    assert answer["request_id"] in [k["request_id"] for k in kept] and "glb" not in kept[0]  # newest first; the page shows kept[0]
+    newest = requests.get(f"{server['url']}/viewer/answers/{kept[0]['request_id']}.glb").content
     flags = [CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}"]
     dom = subprocess.run(flags + ["--dump-dom", f"{server['url']}/viewer/"], capture_output=True, text=True, timeout=120).stdout
     shown = dom.split('<pre id="nodes">')[1].split("</pre>")[0].split()
-    assert shown == glb_node_names(base64.b64decode(answer["debug_glb_base64"]))
+    assert shown == glb_node_names(newest) and "object_1" in shown
     shot = tmp_path / "viewer.png"
     subprocess.run(flags + [f"--screenshot={shot}", f"{server['url']}/viewer/"], capture_output=True, timeout=120, check=True)
     canvas = np.asarray(Image.open(shot).convert("RGB"))[:, 300:]  # right of the side panel

@@ -12,6 +12,7 @@ bounds_max_m; vectors as [x, y, z] lists), the same over both transports.
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ class PlanAnswer:
     model: dict[str, str] = field(default_factory=dict)
     request_id: str = ""
     diagnostics: dict = field(default_factory=dict)
+    debug_glb: bytes = b""  # with plan(debug=True): the scene the planner saw, binary glTF
 
 
 class PlannerError(RuntimeError):
@@ -113,9 +115,10 @@ class PlannerClient:
 
     def plan(self, depth: np.ndarray, K: np.ndarray, camera_pose: np.ndarray, method: str = "stg",
              max_grasps: int = 10, seed: int = 0, sag_network: str = "all", cell: dict | None = None,
-             sag_model: str | None = None) -> PlanAnswer:
+             sag_model: str | None = None, debug: bool = False) -> PlanAnswer:
         """Ranked grasps for one depth frame. ``cell``: the JSON form of the request's cell
-        (docs/conventions.md), None for the server's. ``sag_model``: the v1 name of ``sag_network``."""
+        (docs/conventions.md), None for the server's. ``sag_model``: the v1 name of ``sag_network``.
+        ``debug``: the answer's ``debug_glb`` holds the scene the planner saw."""
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         K, camera_pose = np.asarray(K, float), np.asarray(camera_pose, float)
         if camera_pose.shape != (4, 4) or not np.allclose(camera_pose[:3, :3] @ camera_pose[:3, :3].T, np.eye(3), atol=1e-4) \
@@ -123,17 +126,17 @@ class PlannerClient:
             raise ValueError("camera_pose must be a (4, 4) rigid camera-to-world transform")
         sag_network = sag_model or sag_network
         if self._stub is not None:
-            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell)
-        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell)
+            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug)
+        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug)
 
-    def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell) -> PlanAnswer:
+    def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug) -> PlanAnswer:
         import requests
 
         buf = io.BytesIO()
         np.save(buf, depth)
         body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
                 "camera_pose": _pose_json(camera_pose), "method": method, "max_grasps": max_grasps,
-                "options": {"seed": seed, "sag_network": sag_network, "timeout_s": self.timeout_s}}
+                "options": {"seed": seed, "sag_network": sag_network, "timeout_s": self.timeout_s, "debug": debug}}
         if cell is not None:
             body["cell"] = cell
         r = requests.post(f"{self.url}/v2/plan", files={"depth": ("depth.npy", buf.getvalue(), "application/octet-stream")},
@@ -146,9 +149,10 @@ class PlannerClient:
             raise PlannerError(str(r.status_code), err.get("field", ""), err.get("message", ""))
         a = r.json()
         return PlanAnswer(_grasps(a["grasps"]), a["objects"], a["timings_ms"], a["model"], a.get("request_id", ""),
-                          a.get("diagnostics", {}))  # a server older than the field sends none
+                          a.get("diagnostics", {}),  # a server older than the field sends none
+                          base64.b64decode(a["debug_glb_base64"]) if "debug_glb_base64" in a else b"")
 
-    def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell) -> PlanAnswer:
+    def _plan_grpc(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug) -> PlanAnswer:
         import grpc
         from google.protobuf.json_format import MessageToDict
 
@@ -160,7 +164,7 @@ class PlannerClient:
             intrinsics=pb.Intrinsics(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2]),
             camera_pose=_pose_message(_pose_json(camera_pose)),
             method=pb.Method.Value(f"METHOD_{method.upper()}"), max_grasps=max_grasps,
-            options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}")),
+            options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}"), debug=debug),
             cell=_cell_message(cell) if cell is not None else None)
         try:
             a = self._stub.Plan(request, timeout=self.timeout_s)
@@ -173,7 +177,7 @@ class PlannerClient:
         diagnostics = MessageToDict(a.diagnostics, preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
         if "table" in diagnostics:  # as over HTTP; a server older than the field sends none
             diagnostics["table"]["plane"] = [diagnostics["table"].get("plane", {}).get(k, 0.0) for k in "abcd"]
-        return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id, diagnostics)
+        return PlanAnswer(grasps, objects, dict(a.timings_ms), dict(a.model), a.request_id, diagnostics, a.debug_glb)
 
     def close(self) -> None:
         if self._stub is not None:

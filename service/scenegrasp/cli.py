@@ -306,7 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")
-    p.add_argument("--keep-debug", type=int, default=20, help="how many of the last debug answers /viewer can show (0: none)")
+    p.add_argument("--keep-debug", type=int, default=0,
+                   help="how many of the last debug answers /viewer lists (default 0: none kept; anyone who reaches the port sees them)")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("plan", help="plan grasps for one frame file")

@@ -101,7 +101,7 @@ def create_app(service: PlannerService) -> FastAPI:
 
     @app.get("/viewer", include_in_schema=False)
     async def viewer_page():
-        return RedirectResponse("/viewer/")
+        return RedirectResponse("viewer/")  # relative: works behind a proxy's path prefix
 
     @app.get("/viewer/answers")
     async def debug_answers():

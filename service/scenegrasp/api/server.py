@@ -36,7 +36,7 @@ def configure_logging() -> None:
 
 
 def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0",
-          cell: Cell | None = None, keep_debug: int = 20) -> None:
+          cell: Cell | None = None, keep_debug: int = 0) -> None:
     """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default:
     ``Cell()``); the last ``keep_debug`` debug answers are kept for /viewer."""
     from grpc_health.v1 import health_pb2
@@ -62,10 +62,11 @@ def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", h
 
 
 @contextlib.contextmanager
-def loopback_server(timeout_s: float = 300, device: str = "cpu", cell_file: str | None = None) -> Iterator[dict]:
+def loopback_server(timeout_s: float = 300, device: str = "cpu", cell_file: str | None = None,
+                    keep_debug: int = 0) -> Iterator[dict]:
     """A `scenegrasp serve` subprocess on free loopback ports, for tests and benchmarks: yields
     {"url": HTTP base URL, "grpc": gRPC target, "proc": the process} once /readyz answers 200
-    (``cell_file``: the server's default cell, `serve --cell`),
+    (``cell_file``: the server's default cell, `serve --cell`; ``keep_debug``: `serve --keep-debug`),
     and stops it on exit (SIGTERM, then kill after 20 s). Its output goes to a temporary file
     (a pipe nobody reads would block the server once full); the tail is in the error if it
     exits or is not ready within ``timeout_s``."""
@@ -77,7 +78,8 @@ def loopback_server(timeout_s: float = 300, device: str = "cpu", cell_file: str 
         ports = [first.getsockname()[1], second.getsockname()[1]]
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1", "--http-port", str(ports[0]),
-                                 "--grpc-port", str(ports[1]), "--device", device] + (["--cell", cell_file] if cell_file else []),
+                                 "--grpc-port", str(ports[1]), "--device", device, "--keep-debug", str(keep_debug)]
+                                + (["--cell", cell_file] if cell_file else []),
                                 stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
 
         def tail() -> str:  # pread: the server shares the file offset, seeking would move its writes

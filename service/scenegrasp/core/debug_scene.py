@@ -70,7 +70,7 @@ def planner_scene(points: np.ndarray, labels: np.ndarray, table_plane: np.ndarra
     Monte-Carlo occupancy, 0..0.5); ``views``: (name, camera-to-world pose, Intrinsics);
     ``grasps``: the ranked world grasps; ``dropped``: stage -> world grasps; ``robot_base`` (4, 4)."""
     scene = trimesh.Scene()
-    step = max(1, len(points) // MAX_POINTS)
+    step = max(1, -(-len(points) // MAX_POINTS))  # ceil: at most MAX_POINTS
     colours = np.where(labels[:, None] > 0, SEGMENT_COLOURS[(labels - 1) % len(SEGMENT_COLOURS)], 160)
     if len(points):
         scene.add_geometry(trimesh.PointCloud(points[::step], colors=np.c_[colours[::step], np.full(len(points[::step]), 255)].astype(np.uint8)),
@@ -79,9 +79,7 @@ def planner_scene(points: np.ndarray, labels: np.ndarray, table_plane: np.ndarra
     normal = table_plane[:3]
     on_table = centre - (normal @ centre + table_plane[3]) * normal
     square = trimesh.creation.box((1.0, 1.0, 0.001))
-    axis = np.cross([0, 0, 1.0], normal)
-    turn = trimesh.transformations.rotation_matrix(np.arcsin(min(1.0, np.linalg.norm(axis))), axis) if np.linalg.norm(axis) > 1e-9 else np.eye(4)
-    square.apply_transform(turn)
+    square.apply_transform(trimesh.geometry.align_vectors([0.0, 0.0, 1.0], normal))
     square.apply_translation(on_table)
     square.visual.vertex_colors = [205, 190, 160, 120]
     scene.add_geometry(square, node_name="table", geom_name="table")

@@ -18,6 +18,7 @@ scene; ``sag`` the 6 dodecahedron views, with the grasp network trained on hemis
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field, replace
 
@@ -35,6 +36,7 @@ from scenegrasp.core.perception import Located, locate, segment, touching_groups
 from scenegrasp.core.views import render_views
 
 METHODS = ("baseline", "stg", "sag")
+log = logging.getLogger("scenegrasp.pipeline")
 MAX_APPROACH_UP = 0.3  # z component of the approach above which the arm, coming from above, cannot reach
 
 
@@ -253,7 +255,11 @@ class GraspPipeline:
         result = PlanResult(grasps, objects, timings, self.model, diagnostics | {"empty_stage": empty_stage})
         if seen is not None:
             t0 = time.perf_counter()
-            result.debug_glb = glb(seen.scene(grasps))
+            try:
+                result.debug_glb = glb(seen.scene(grasps))
+            except Exception as exc:  # the grasps still go out; the answer says why there is no scene
+                log.exception("the debug scene failed")
+                result.diagnostics["debug_error"] = f"{type(exc).__name__}: {exc}"
             timings["debug"] = 1e3 * (time.perf_counter() - t0)
         return result
 

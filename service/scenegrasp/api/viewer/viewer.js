@@ -35,8 +35,18 @@ function layerOf(name) {
   return LAYERS.find((layer) => name === layer || name.startsWith(layer + '_')) || 'other';
 }
 
+function dispose(object) {
+  object.traverse((node) => {
+    if (node.geometry) node.geometry.dispose();
+    if (node.material) [].concat(node.material).forEach((m) => m.dispose());
+  });
+}
+
 function show(gltf, info) {
-  if (root) scene.remove(root);
+  if (root) {
+    scene.remove(root);
+    dispose(root);
+  }
   root = gltf.scene;
   scene.add(root);
   const names = root.children.map((child) => child.name);
@@ -70,7 +80,11 @@ function load(buffer, info) {
 }
 
 async function loadAnswer(id, info) {
-  const response = await fetch(`answers/${id}.glb`);
+  const response = await fetch(`answers/${encodeURIComponent(id)}.glb`);
+  if (!response.ok) {
+    document.getElementById('info').textContent = `answer ${id} is no longer kept`;
+    return;
+  }
   load(await response.arrayBuffer(), info);
 }
 
