@@ -2,6 +2,7 @@
 
 import io
 import json
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
@@ -320,3 +321,79 @@ def test_client_sends_a_cell_over_both_transports(server, frame):
         assert np.allclose(a.diagnostics["table"]["plane"][:3], [0, 0, 1], atol=0.01)
     with pytest.raises(ValueError, match="rigid"):
         PlannerClient(server["url"]).plan(frame.depth, frame.K, 2 * in_base)
+
+
+@pytest.fixture(scope="module")
+def small_server(tmp_path_factory):
+    """A server that admits two plans at a time."""
+    cell_file = tmp_path_factory.mktemp("cell") / "sim_cell.json"
+    cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
+    with loopback_server(timeout_s=180, cell_file=str(cell_file), max_queue=2) as running:
+        yield running
+
+
+def _queue_metrics(server) -> dict:
+    lines = requests.get(f"{server['url']}/metrics").text.splitlines()
+    values = {}
+    for line in lines:
+        if line.startswith(("scenegrasp_queue_depth ", "scenegrasp_plans_not_run_total{")):
+            name, value = line.rsplit(" ", 1)
+            values[name] = float(value)
+    return values
+
+
+def test_a_full_queue_refuses_at_once_and_the_gauge_returns_to_zero(small_server, frame):
+    """Eight SAG requests at once against a queue of two: only 200s and 429s (with Retry-After),
+    the refusals fast, and afterwards nothing is counted as queued."""
+    def call(_):
+        t = time.perf_counter()
+        r = _post(small_server, _npy(frame.depth), _body(frame, method="sag"))
+        return r.status_code, r.headers.get("retry-after"), time.perf_counter() - t
+
+    with ThreadPoolExecutor(8) as pool:
+        results = list(pool.map(call, range(8)))
+    codes = [c for c, _, _ in results]
+    assert set(codes) == {200, 429} and codes.count(200) >= 2, codes
+    refused = [(after, seconds) for code, after, seconds in results if code == 429]
+    assert all(after is not None and int(after) >= 1 for after, _ in refused)
+    assert max(seconds for _, seconds in refused) < min(seconds for code, _, seconds in results if code == 200)
+    assert _queue_metrics(small_server)["scenegrasp_queue_depth"] == 0
+
+
+def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
+    """While a SAG plan runs, a request with a 50 ms timeout waits in the queue: it is answered
+    504 and its plan is dropped before it starts (counted as cancelled or past its deadline);
+    the same over gRPC with a short deadline; then the gauge is back to zero."""
+    from scenegrasp_client._proto import planner_pb2_grpc
+
+    before = _queue_metrics(small_server)
+    with ThreadPoolExecutor(2) as pool:
+        slow = pool.submit(_post, small_server, _npy(frame.depth), _body(frame, method="sag"))
+        time.sleep(0.05)
+        quick = _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": 0.05}))
+        assert quick.status_code == 504
+        with grpc.insecure_channel(small_server["grpc"]) as channel:
+            with pytest.raises(grpc.RpcError) as err:
+                planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=0.05)
+            assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+        assert slow.result().status_code == 200
+    time.sleep(0.5)
+    after = _queue_metrics(small_server)
+    dropped = sum(v - before.get(k, 0.0) for k, v in after.items() if k.startswith("scenegrasp_plans_not_run_total"))
+    assert dropped >= 2 and after["scenegrasp_queue_depth"] == 0, after
+
+
+def test_grpc_full_queue_is_resource_exhausted(small_server, frame):
+    from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
+
+    def call(_):
+        with grpc.insecure_channel(small_server["grpc"]) as channel:
+            try:
+                planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame, method=planner_pb2.METHOD_SAG), timeout=60)
+                return "OK"
+            except grpc.RpcError as exc:
+                return exc.code().name
+
+    with ThreadPoolExecutor(6) as pool:
+        codes = list(pool.map(call, range(6)))
+    assert set(codes) == {"OK", "RESOURCE_EXHAUSTED"}, codes

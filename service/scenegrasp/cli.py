@@ -199,7 +199,9 @@ def cmd_serve(args) -> int:
     from scenegrasp.api.schemas import read_cell_file
     from scenegrasp.api.server import serve
 
-    serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None, args.keep_debug)
+    limits = {"max_queue": args.max_queue} if args.max_queue else {}  # else the service's DEFAULT_MAX_QUEUE
+    serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None, args.keep_debug,
+          **limits)
     return 0
 
 
@@ -306,6 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")
+    p.add_argument("--max-queue", type=int, default=None,
+                   help="plans that may wait for or run on the worker (default 8); one more is refused at once (429, RESOURCE_EXHAUSTED)")
     p.add_argument("--keep-debug", type=int, default=0,
                    help="how many of the last debug answers /viewer lists (default 0: none kept; anyone who reaches the port sees them)")
     p.set_defaults(func=cmd_serve)

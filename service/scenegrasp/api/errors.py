@@ -6,12 +6,16 @@ with its metrics label, HTTP status and gRPC status code.
       be placed in its cell, core/cell.py)
     NotReady (models still loading)        unavailable  503                       UNAVAILABLE
     FileNotFoundError (a network missing)  unavailable  503                       UNAVAILABLE
+    Overloaded (the queue is full)         overloaded   429 + Retry-After         RESOURCE_EXHAUSTED
     TimeoutError (past the deadline)       timeout      504                       DEADLINE_EXCEEDED
+    CallerGone, CancelledError (the        cancelled    499 (nobody reads it)     CANCELLED
+      caller went away; its plan is not started)
     anything else (a failure of ours)      error        500                       INTERNAL (logged)
 """
 
 from __future__ import annotations
 
+from concurrent.futures import CancelledError
 from dataclasses import dataclass
 
 from scenegrasp.api.schemas import RequestError, TooLarge
@@ -22,6 +26,18 @@ class NotReady(Exception):
     """The service cannot plan yet: its models are loading, or failed to load."""
 
 
+class Overloaded(Exception):
+    """The plan queue is full; ``retry_after_s``: when a place is likely to be free."""
+
+    def __init__(self, message: str, retry_after_s: int):
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+class CallerGone(Exception):
+    """The caller went away (a closed connection) before its answer was ready."""
+
+
 @dataclass(frozen=True)
 class Outcome:
     label: str  # the metrics' status label
@@ -30,6 +46,7 @@ class Outcome:
     field: str  # the request field at fault, "" when none
     message: str
     logged: bool = False  # a failure of ours, logged with its traceback
+    retry_after_s: int | None = None  # for overload: the HTTP Retry-After header
 
 
 def outcome_of(exc: BaseException, request_id: str) -> Outcome:
@@ -41,6 +58,10 @@ def outcome_of(exc: BaseException, request_id: str) -> Outcome:
         return Outcome("unavailable", 503, "UNAVAILABLE", "", str(exc))
     if isinstance(exc, FileNotFoundError):
         return Outcome("unavailable", 503, "UNAVAILABLE", "request.method", str(exc))
+    if isinstance(exc, Overloaded):
+        return Outcome("overloaded", 429, "RESOURCE_EXHAUSTED", "", str(exc), retry_after_s=exc.retry_after_s)
+    if isinstance(exc, (CallerGone, CancelledError)):
+        return Outcome("cancelled", 499, "CANCELLED", "", "the caller went away; its plan was not started or its answer dropped")
     if isinstance(exc, TimeoutError):
         return Outcome("timeout", 504, "DEADLINE_EXCEEDED", "request.options.timeout_s", "the plan took longer than the request's deadline")
     return Outcome("error", 500, "INTERNAL", "", f"internal error ({type(exc).__name__}); request id {request_id}", logged=True)

@@ -135,7 +135,8 @@ class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
         method, request_id = METHODS.get(request.method, "unknown"), ""
         try:
             model = _request_model(request)
-            request_id, future = self.service.submit(_depth(request.depth), model, "grpc")
+            request_id, future = self.service.submit(_depth(request.depth), model, "grpc", deadline_s=context.time_remaining())
+            context.add_callback(future.cancel)  # the RPC ended (cancelled, expired): a queued plan never starts
             answer = future.result(timeout=context.time_remaining())
         except Exception as exc:
             outcome = outcome_of(exc, request_id)

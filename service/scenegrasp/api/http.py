@@ -4,9 +4,9 @@
 Thin: it decodes and validates the multipart parts (api/schemas.py), hands the plan to the
 service's worker and awaits it without blocking the event loop. Errors are
 ``{"error": {"field", "message"}, "request_id"}`` with the status of api/errors.py: 413 for an
-oversize upload, 422 for anything else wrong in the request, 503 while the models load (or when
-a method's model is not installed), 504 past the request's timeout; a failure of ours is a
-logged 500 and the server goes on serving.
+oversize upload, 422 for anything else wrong in the request, 429 with Retry-After when the queue
+is full, 503 while the models load (or when a method's model is not installed), 504 past the
+request's timeout; a failure of ours is a logged 500 and the server goes on serving.
 """
 
 from __future__ import annotations
@@ -23,17 +23,33 @@ from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse,
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import generate_latest
 
-from scenegrasp.api.errors import outcome_of
+from scenegrasp.api.errors import CallerGone, outcome_of
 from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, TooLarge, decode_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp.api.v1 import answer_to_v1, field_to_v1, request_from_v1
 
 log = logging.getLogger("scenegrasp.http")
+DISCONNECT_POLL_S = 0.25  # s, how often a waiting request checks that its caller is still there
 VIEWER_DIR = Path(__file__).resolve().parent / "viewer"  # the /viewer page, three.js vendored (scripts/vendor_three.sh)
 
 
-def _error(status: int, field: str, message: str, request_id: str) -> JSONResponse:
-    return JSONResponse({"error": {"field": field, "message": message}, "request_id": request_id}, status_code=status)
+def _error(status: int, field: str, message: str, request_id: str, retry_after_s: int | None = None) -> JSONResponse:
+    headers = {"Retry-After": str(retry_after_s)} if retry_after_s is not None else None
+    return JSONResponse({"error": {"field": field, "message": message}, "request_id": request_id}, status_code=status, headers=headers)
+
+
+async def _answer(http_request: Request, future, timeout_s: float) -> dict:
+    """The plan's answer; past ``timeout_s`` (TimeoutError) or when the caller hangs up
+    (CallerGone) the plan is cancelled, so that a queued one never starts."""
+    loop = asyncio.get_running_loop()
+    waiting, deadline = asyncio.wrap_future(future), loop.time() + timeout_s
+    while True:
+        done, _ = await asyncio.wait({waiting}, timeout=max(0.0, min(DISCONNECT_POLL_S, deadline - loop.time())))
+        if done:
+            return waiting.result()
+        if loop.time() >= deadline or await http_request.is_disconnected():
+            future.cancel()
+            raise TimeoutError if loop.time() >= deadline else CallerGone()
 
 
 def create_app(service: PlannerService) -> FastAPI:
@@ -77,13 +93,13 @@ def create_app(service: PlannerService) -> FastAPI:
             method = model.method
             image = decode_depth(await depth.read(MAX_UPLOAD_BYTES + 1))
             request_id, future = service.submit(image, model, "http", request_id)
-            answer = await asyncio.wait_for(asyncio.wrap_future(future), timeout=model.options.timeout_s)
+            answer = await _answer(http_request, future, model.options.timeout_s)
         except Exception as exc:
             outcome = outcome_of(exc, request_id)
             if outcome.logged:
                 log.exception("plan failed", extra={"fields": {"request_id": request_id}})
             service.observe("http", method, outcome.label, time.perf_counter() - t0)
-            return _error(outcome.http_status, name_field(outcome.field), outcome.message, request_id)
+            return _error(outcome.http_status, name_field(outcome.field), outcome.message, request_id, outcome.retry_after_s)
         service.observe("http", method, "ok", time.perf_counter() - t0)
         return JSONResponse(write_answer(answer), headers={"x-request-id": request_id})
 

@@ -23,7 +23,7 @@ import uvicorn
 
 from scenegrasp.api.grpc_server import SERVICE_NAME, start_grpc
 from scenegrasp.api.http import create_app
-from scenegrasp.api.service import JsonFormatter, PlannerService
+from scenegrasp.api.service import DEFAULT_MAX_QUEUE, JsonFormatter, PlannerService
 from scenegrasp.core.cell import Cell
 
 
@@ -36,14 +36,14 @@ def configure_logging() -> None:
 
 
 def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0",
-          cell: Cell | None = None, keep_debug: int = 0) -> None:
+          cell: Cell | None = None, keep_debug: int = 0, max_queue: int = DEFAULT_MAX_QUEUE) -> None:
     """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default:
     ``Cell()``); the last ``keep_debug`` debug answers are kept for /viewer."""
     from grpc_health.v1 import health_pb2
 
     configure_logging()
     log = logging.getLogger("scenegrasp.server")
-    service = PlannerService(device, keep_debug=keep_debug, cell=cell)
+    service = PlannerService(device, keep_debug=keep_debug, max_queue=max_queue, cell=cell)
     grpc_server, health_servicer = start_grpc(service, grpc_port, "[::]" if host in ("0.0.0.0", "::") else host)
 
     def mark_serving() -> None:
@@ -63,7 +63,7 @@ def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", h
 
 @contextlib.contextmanager
 def loopback_server(timeout_s: float = 300, device: str = "cpu", cell_file: str | None = None,
-                    keep_debug: int = 0) -> Iterator[dict]:
+                    keep_debug: int = 0, max_queue: int = DEFAULT_MAX_QUEUE) -> Iterator[dict]:
     """A `scenegrasp serve` subprocess on free loopback ports, for tests and benchmarks: yields
     {"url": HTTP base URL, "grpc": gRPC target, "proc": the process} once /readyz answers 200
     (``cell_file``: the server's default cell, `serve --cell`; ``keep_debug``: `serve --keep-debug`),
@@ -78,7 +78,8 @@ def loopback_server(timeout_s: float = 300, device: str = "cpu", cell_file: str 
         ports = [first.getsockname()[1], second.getsockname()[1]]
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "serve", "--host", "127.0.0.1", "--http-port", str(ports[0]),
-                                 "--grpc-port", str(ports[1]), "--device", device, "--keep-debug", str(keep_debug)]
+                                 "--grpc-port", str(ports[1]), "--device", device, "--keep-debug", str(keep_debug),
+                                 "--max-queue", str(max_queue)]
                                 + (["--cell", cell_file] if cell_file else []),
                                 stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
 

@@ -1,4 +1,12 @@
-"""What both front doors share: the warm pipeline, one inference worker, readiness and metrics.
+"""What both front doors share: the warm pipeline, one inference worker, admission, readiness
+and metrics.
+
+Admission: at most ``max_queue`` plans wait for or run on the worker; one more is refused at
+once (errors.Overloaded: 429 with Retry-After, RESOURCE_EXHAUSTED), rather than queued to time
+out. A plan whose deadline (the gRPC deadline, or ``options.timeout_s``) has passed when the
+worker reaches it is not run, nor one whose caller has gone (the front doors cancel its future:
+a closed HTTP connection, a cancelled or expired RPC). The queue gauge counts the plans admitted
+and not yet done, decremented by the future's done callback, which runs on every path.
 
 The pipeline runs on one worker thread: the warm models (torch, open3d and fcl scenes) are not
 meant to be driven from several threads at once, and two CPU-bound plans in parallel on two
@@ -21,7 +29,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
-from scenegrasp.api.errors import NotReady
+from scenegrasp.api.errors import NotReady, Overloaded
 from scenegrasp.api.schemas import PlanRequestModel, RequestError, make_frame
 from scenegrasp.core.cell import Cell
 
@@ -45,11 +53,20 @@ def resolve_device(device: str) -> str:
     return device
 
 
-class PlannerService:
-    """``keep_debug``: how many of the last answers that asked for debug the viewer can show (0: none kept)."""
+DEFAULT_MAX_QUEUE = 8  # plans waiting or running: 2-3 s of work for one-object plans on two cores
 
-    def __init__(self, device: str = "auto", load: bool = True, keep_debug: int = 0, **pipeline_kwargs):
+
+class PlannerService:
+    """``keep_debug``: how many of the last answers that asked for debug the viewer can show (0:
+    none kept); ``max_queue``: how many plans may wait for or run on the worker."""
+
+    def __init__(self, device: str = "auto", load: bool = True, keep_debug: int = 0, max_queue: int = DEFAULT_MAX_QUEUE,
+                 **pipeline_kwargs):
         self.device = resolve_device(device)
+        self.max_queue = max(1, max_queue)
+        self._admitted = 0  # plans admitted and not yet done (the queue gauge), under _lock
+        self._lock = threading.Lock()
+        self._plan_seconds = 0.3  # running mean of a plan's duration, for Retry-After
         self.debug_answers: deque[dict] = deque(maxlen=max(keep_debug, 0))  # newest first
         self.pipeline = None
         self.ready = threading.Event()
@@ -62,6 +79,7 @@ class PlannerService:
         self.stage = Histogram("scenegrasp_stage_seconds", "Pipeline stage latency", ["stage"],
                                buckets=(0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5, 1, 5), registry=self.registry)
         self.queue = Gauge("scenegrasp_queue_depth", "Plans waiting for or running on the worker", registry=self.registry)
+        self.not_run = Counter("scenegrasp_plans_not_run_total", "Admitted plans never run", ["reason"], registry=self.registry)
         if load:
             self._worker.submit(self._load, pipeline_kwargs)
 
@@ -80,24 +98,43 @@ class PlannerService:
             self.load_error = f"{type(exc).__name__}: {exc}"
             log.exception("model loading failed")
 
-    def submit(self, depth: np.ndarray, request: PlanRequestModel, transport: str, request_id: str | None = None) -> tuple[str, Future]:
-        """Validate what needs both parts, then queue the plan; returns (request id, future of the answer dict)."""
+    def submit(self, depth: np.ndarray, request: PlanRequestModel, transport: str, request_id: str | None = None,
+               deadline_s: float | None = None) -> tuple[str, Future]:
+        """Validate what needs both parts, then admit and queue the plan; returns (request id,
+        future of the answer dict). ``deadline_s``: seconds from now after which the plan is not
+        started (default ``options.timeout_s``). Cancelling the future before it starts drops it."""
         request_id = request_id or uuid.uuid4().hex[:16]
         frame = make_frame(depth, request)
         if not self.ready.is_set():
             raise NotReady(f"not ready: {self.load_error or 'models are loading'}")
-        self.queue.inc()
-        return request_id, self._worker.submit(self._plan, frame, request, transport, request_id)
+        with self._lock:
+            if self._admitted >= self.max_queue:
+                wait = max(1, int(np.ceil(self._admitted * self._plan_seconds)))
+                raise Overloaded(f"{self._admitted} plans are queued, the most this server takes (--max-queue); retry in {wait} s", wait)
+            self._admitted += 1
+            self.queue.set(self._admitted)
+        deadline = time.monotonic() + (request.options.timeout_s if deadline_s is None else deadline_s)
+        future = self._worker.submit(self._plan, frame, request, transport, request_id, deadline)
+        future.add_done_callback(self._done)
+        return request_id, future
 
-    def _plan(self, frame, request: PlanRequestModel, transport: str, request_id: str) -> dict:
+    def _done(self, future: Future) -> None:
+        """Every admitted plan ends here once: run, failed, not started (deadline) or cancelled."""
+        if future.cancelled():
+            self.not_run.labels("cancelled").inc()
+        with self._lock:
+            self._admitted -= 1
+            self.queue.set(self._admitted)
 
+    def _plan(self, frame, request: PlanRequestModel, transport: str, request_id: str, deadline: float) -> dict:
+        if time.monotonic() > deadline:
+            self.not_run.labels("deadline").inc()
+            raise TimeoutError("the deadline passed while the plan was queued")
         t0 = time.perf_counter()
-        try:
-            result = self.pipeline.plan(frame, request.method, request.max_grasps, request.options.seed,
-                                        request.options.sag_network, debug=request.options.debug)
-        finally:
-            self.queue.dec()
+        result = self.pipeline.plan(frame, request.method, request.max_grasps, request.options.seed,
+                                    request.options.sag_network, debug=request.options.debug)
         seconds = time.perf_counter() - t0
+        self._plan_seconds = 0.8 * self._plan_seconds + 0.2 * seconds
         for stage, ms in result.timings_ms.items():
             if stage != "total":
                 self.stage.labels(stage).observe(ms / 1000)
