@@ -2,6 +2,7 @@
 
 import io
 import json
+import subprocess
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
@@ -397,3 +398,61 @@ def test_grpc_full_queue_is_resource_exhausted(small_server, frame):
     with ThreadPoolExecutor(6) as pool:
         codes = list(pool.map(call, range(6)))
     assert set(codes) == {"OK", "RESOURCE_EXHAUSTED"}, codes
+
+
+def test_sigterm_drains_the_admitted_plans_and_exits_cleanly(frame, tmp_path):
+    """SIGTERM under load: every request admitted before it is answered 200, one sent after it
+    gets 503 while the server drains (liveness still answers), and the process exits 0."""
+    import signal
+
+    cell_file = tmp_path / "sim_cell.json"
+    cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
+    with loopback_server(timeout_s=180, cell_file=str(cell_file)) as server:
+        with ThreadPoolExecutor(3) as pool:
+            admitted = [pool.submit(_post, server, _npy(frame.depth), _body(frame, method="sag")) for _ in range(3)]
+            time.sleep(0.3)
+            server["proc"].send_signal(signal.SIGTERM)
+            time.sleep(0.2)
+            late = _post(server, _npy(frame.depth), _body(frame))
+            live = requests.get(f"{server['url']}/healthz", timeout=5).status_code
+            ready = requests.get(f"{server['url']}/readyz", timeout=5).status_code
+            codes = [f.result().status_code for f in admitted]
+        assert codes == [200, 200, 200] and late.status_code == 503 and "shutting down" in late.json()["error"]["message"]
+        assert live == 200 and ready == 503
+        assert server["proc"].wait(timeout=30) == 0
+
+
+def test_a_token_guards_every_route_but_liveness_and_grpc_runs_over_tls(frame, tmp_path):
+    """`serve --token-file` with `--tls-cert/--tls-key`: no token is a 401 (HTTP) or
+    UNAUTHENTICATED (gRPC), the right one plans; /healthz and the gRPC health check stay open;
+    gRPC is reached over TLS with the certificate as the root."""
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+    from scenegrasp_client import PlannerClient, PlannerError
+
+    token_file, cert, key = tmp_path / "token", tmp_path / "cert.pem", tmp_path / "key.pem"
+    token_file.write_text("s3cret-token\n")
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out", str(cert), "-days", "1",
+                    "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost"], check=True, capture_output=True)
+    cell_file = tmp_path / "sim_cell.json"
+    cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
+    with loopback_server(timeout_s=180, cell_file=str(cell_file), token_file=str(token_file),
+                         extra_args=("--tls-cert", str(cert), "--tls-key", str(key))) as server:
+        assert requests.get(f"{server['url']}/healthz").status_code == 200
+        for path in ("/readyz", "/metrics", "/openapi.json"):
+            assert requests.get(f"{server['url']}{path}").status_code == 401
+        r = _post(server, _npy(frame.depth), _body(frame))
+        assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer" and r.json()["error"]["field"] == "authorization"
+        wrong = requests.post(f"{server['url']}/v2/plan", headers={"Authorization": "Bearer nope"}, files={"depth": ("d.npy", _npy(frame.depth))},
+                              data={"request": json.dumps(_body(frame))})
+        assert wrong.status_code == 401
+        assert PlannerClient(server["url"], token="s3cret-token").plan(frame.depth, frame.K, frame.camera_pose).grasps
+        root = cert.read_bytes()
+        with pytest.raises(PlannerError) as err:
+            PlannerClient(f"grpc://{server['grpc']}", grpc_root_cert=root).plan(frame.depth, frame.K, frame.camera_pose)
+        assert err.value.status == "UNAUTHENTICATED"
+        answer = PlannerClient(f"grpc://{server['grpc']}", token="s3cret-token", grpc_root_cert=root).plan(frame.depth, frame.K, frame.camera_pose)
+        assert answer.grasps
+        with grpc.secure_channel(server["grpc"], grpc.ssl_channel_credentials(root)) as channel:
+            health = health_pb2_grpc.HealthStub(channel).Check(health_pb2.HealthCheckRequest(service=""))
+            assert health.status == health_pb2.HealthCheckResponse.SERVING

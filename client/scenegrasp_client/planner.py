@@ -97,18 +97,23 @@ def _grasps(items) -> list[PlannedGrasp]:
 
 
 class PlannerClient:
-    """A client of one service; ``url`` is http://host:port (POST /v2/plan) or grpc://host:port
-    (scenegrasp.v2.GraspPlanner)."""
+    """A client of one service; ``url`` is http(s)://host:port (POST /v2/plan) or grpc://host:port
+    (scenegrasp.v2.GraspPlanner); ``token``: the server's bearer token (`serve --token-file`);
+    ``grpc_root_cert``: PEM bytes of the CA that signed a TLS gRPC server's certificate."""
 
-    def __init__(self, url: str, timeout_s: float = 60.0):
+    def __init__(self, url: str, timeout_s: float = 60.0, token: str | None = None, grpc_root_cert: bytes | None = None):
         self.url, self.timeout_s = url.rstrip("/"), timeout_s
+        self._headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self._metadata = [("authorization", f"Bearer {token}")] if token else None
         self._stub = None
         if url.startswith("grpc://"):
             import grpc
 
             from scenegrasp_client._proto import planner_pb2_grpc
 
-            self._channel = grpc.insecure_channel(url[len("grpc://"):], options=[("grpc.max_send_message_length", 80 * 2**20)])
+            target, options = url[len("grpc://"):], [("grpc.max_send_message_length", 80 * 2**20)]
+            self._channel = (grpc.secure_channel(target, grpc.ssl_channel_credentials(grpc_root_cert), options=options)
+                             if grpc_root_cert else grpc.insecure_channel(target, options=options))
             self._stub = planner_pb2_grpc.GraspPlannerStub(self._channel)
         elif not url.startswith(("http://", "https://")):
             raise ValueError(f"url {url!r}: use http://HOST:PORT or grpc://HOST:PORT")
@@ -140,7 +145,7 @@ class PlannerClient:
         if cell is not None:
             body["cell"] = cell
         r = requests.post(f"{self.url}/v2/plan", files={"depth": ("depth.npy", buf.getvalue(), "application/octet-stream")},
-                          data={"request": json.dumps(body)}, timeout=self.timeout_s + 5)
+                          data={"request": json.dumps(body)}, headers=self._headers, timeout=self.timeout_s + 5)
         if r.status_code != 200:
             try:
                 err = r.json()["error"]
@@ -167,7 +172,7 @@ class PlannerClient:
             options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}"), debug=debug),
             cell=_cell_message(cell) if cell is not None else None)
         try:
-            a = self._stub.Plan(request, timeout=self.timeout_s)
+            a = self._stub.Plan(request, timeout=self.timeout_s, metadata=self._metadata)
         except grpc.RpcError as exc:
             raise PlannerError(exc.code().name, "", exc.details()) from None
         grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width_m, g.quality, g.object_id, g.view.name, g.score)

@@ -201,7 +201,7 @@ def cmd_serve(args) -> int:
 
     limits = {"max_queue": args.max_queue} if args.max_queue else {}  # else the service's DEFAULT_MAX_QUEUE
     serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None, args.keep_debug,
-          **limits)
+          token_file=args.token_file, tls_cert=args.tls_cert, tls_key=args.tls_key, **limits)
     return 0
 
 
@@ -310,6 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
                                   "default: the world is the robot base frame, the table estimated)")
     p.add_argument("--max-queue", type=int, default=None,
                    help="plans that may wait for or run on the worker (default 8); one more is refused at once (429, RESOURCE_EXHAUSTED)")
+    p.add_argument("--token-file", help="a file holding a token: every route but /healthz and gRPC health wants 'Bearer TOKEN'")
+    p.add_argument("--tls-cert", help="PEM certificate chain: serve gRPC over TLS (with --tls-key)")
+    p.add_argument("--tls-key", help="PEM private key of --tls-cert")
     p.add_argument("--keep-debug", type=int, default=0,
                    help="how many of the last debug answers /viewer lists (default 0: none kept; anyone who reaches the port sees them)")
     p.set_defaults(func=cmd_serve)

@@ -15,6 +15,7 @@ with its metrics label, HTTP status and gRPC status code.
 
 from __future__ import annotations
 
+import hmac
 from concurrent.futures import CancelledError
 from dataclasses import dataclass
 
@@ -47,6 +48,14 @@ class Outcome:
     message: str
     logged: bool = False  # a failure of ours, logged with its traceback
     retry_after_s: int | None = None  # for overload: the HTTP Retry-After header
+
+
+def token_matches(expected: str | None, presented: str | None) -> bool:
+    """Whether ``presented`` (an Authorization value) carries the server's bearer token; any value
+    passes when the server has none (`serve --token-file` unset). Compared in constant time."""
+    if expected is None:
+        return True
+    return presented is not None and hmac.compare_digest(presented.encode(), f"Bearer {expected}".encode())
 
 
 def outcome_of(exc: BaseException, request_id: str) -> Outcome:

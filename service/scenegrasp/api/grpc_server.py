@@ -19,7 +19,7 @@ import numpy as np
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from scenegrasp.api.errors import outcome_of
+from scenegrasp.api.errors import outcome_of, token_matches
 from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, RequestError, TooLarge, check_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
@@ -150,9 +150,30 @@ class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
         return _response(answer)
 
 
-def start_grpc(service: PlannerService, port: int, host: str = "[::]") -> tuple[grpc.Server, health.HealthServicer]:
-    """Start the gRPC server (planner, health, reflection); health turns SERVING when the service is ready."""
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=8),
+class TokenInterceptor(grpc.ServerInterceptor):
+    """Every RPC but the health service's wants ``authorization: Bearer TOKEN`` metadata (else UNAUTHENTICATED)."""
+
+    def __init__(self, token: str):
+        self.token = token
+
+        def refuse(request, context):
+            context.abort(grpc.StatusCode.UNAUTHENTICATED, "authorization: send the server's token as 'Bearer TOKEN' metadata")
+
+        self._refusal = grpc.unary_unary_rpc_method_handler(refuse)
+
+    def intercept_service(self, continuation, handler_call_details):
+        metadata = dict(handler_call_details.invocation_metadata or ())
+        if handler_call_details.method.startswith("/grpc.health.v1.Health/") or token_matches(self.token, metadata.get("authorization")):
+            return continuation(handler_call_details)
+        return self._refusal
+
+
+def start_grpc(service: PlannerService, port: int, host: str = "[::]", token: str | None = None,
+               tls: tuple[bytes, bytes] | None = None) -> tuple[grpc.Server, health.HealthServicer]:
+    """Start the gRPC server (planner, health, reflection); health turns SERVING when the service
+    is ready. ``token``: the bearer token RPCs must carry (health excepted); ``tls``: (certificate
+    chain, private key) PEM bytes for a TLS port instead of an insecure one."""
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=8), interceptors=[TokenInterceptor(token)] if token else [],
                          options=[("grpc.max_receive_message_length", MAX_UPLOAD_BYTES + 1024 * 1024)])
     planner_pb2_grpc.add_GraspPlannerServicer_to_server(GraspPlannerServicer(service), server)
     health_servicer = health.HealthServicer()
@@ -161,7 +182,13 @@ def start_grpc(service: PlannerService, port: int, host: str = "[::]") -> tuple[
         health_servicer.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
     names = (planner_pb2.DESCRIPTOR.services_by_name["GraspPlanner"].full_name, health.SERVICE_NAME, reflection.SERVICE_NAME)
     reflection.enable_server_reflection(names, server)
-    if server.add_insecure_port(f"{host}:{port}") == 0:
+    address = f"{host}:{port}"
+    if tls:
+        certificate_chain, private_key = tls
+        bound = server.add_secure_port(address, grpc.ssl_server_credentials([(private_key, certificate_chain)]))
+    else:
+        bound = server.add_insecure_port(address)
+    if bound == 0:
         raise OSError(f"gRPC could not bind port {port}")
     server.start()
     return server, health_servicer

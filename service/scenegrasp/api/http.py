@@ -23,7 +23,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse,
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import generate_latest
 
-from scenegrasp.api.errors import CallerGone, outcome_of
+from scenegrasp.api.errors import CallerGone, outcome_of, token_matches
 from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, TooLarge, decode_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp.api.v1 import answer_to_v1, field_to_v1, request_from_v1
@@ -52,9 +52,19 @@ async def _answer(http_request: Request, future, timeout_s: float) -> dict:
             raise TimeoutError if loop.time() >= deadline else CallerGone()
 
 
-def create_app(service: PlannerService) -> FastAPI:
+def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
+    """The app; with ``token`` every route but /healthz wants ``Authorization: Bearer TOKEN`` (else 401)."""
     app = FastAPI(title="scenegrasp", version="0.1.0",
                   description="6-DoF grasps for a Franka Panda from one depth image, beyond top grasps through scene completion")
+
+    @app.middleware("http")
+    async def authenticate(request: Request, call_next):
+        if request.url.path != "/healthz" and not token_matches(token, request.headers.get("authorization")):
+            service.observe("http", "unknown", "unauthenticated", 0.0)
+            return JSONResponse({"error": {"field": "authorization", "message": "send the server's token: Authorization: Bearer TOKEN"},
+                                 "request_id": request.headers.get("x-request-id", "")}, status_code=401,
+                                headers={"WWW-Authenticate": "Bearer"})
+        return await call_next(request)
 
     @app.middleware("http")
     async def limit_upload(request: Request, call_next):

@@ -67,6 +67,7 @@ class PlannerService:
         self._admitted = 0  # plans admitted and not yet done (the queue gauge), under _lock
         self._lock = threading.Lock()
         self._plan_seconds = 0.3  # running mean of a plan's duration, for Retry-After
+        self.draining = False
         self.debug_answers: deque[dict] = deque(maxlen=max(keep_debug, 0))  # newest first
         self.pipeline = None
         self.ready = threading.Event()
@@ -106,7 +107,8 @@ class PlannerService:
         request_id = request_id or uuid.uuid4().hex[:16]
         frame = make_frame(depth, request)
         if not self.ready.is_set():
-            raise NotReady(f"not ready: {self.load_error or 'models are loading'}")
+            raise NotReady("not ready: the server is shutting down" if self.draining else
+                           f"not ready: {self.load_error or 'models are loading'}")
         with self._lock:
             if self._admitted >= self.max_queue:
                 wait = max(1, int(np.ceil(self._admitted * self._plan_seconds)))
@@ -152,6 +154,19 @@ class PlannerService:
     def observe(self, transport: str, method: str, status: str, seconds: float) -> None:
         self.requests.labels(transport, method, status).inc()
         self.latency.labels(transport, method).observe(seconds)
+
+    def drain(self, grace_s: float) -> bool:
+        """Stop admitting (readiness false, new plans NotReady) and wait up to ``grace_s`` for the
+        admitted plans to finish; True when none is left."""
+        self.draining = True
+        self.ready.clear()
+        deadline = time.monotonic() + grace_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                if self._admitted == 0:
+                    return True
+            time.sleep(0.05)
+        return False
 
     def close(self) -> None:
         self._worker.shutdown(wait=False, cancel_futures=True)
