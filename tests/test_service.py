@@ -71,8 +71,17 @@ def test_health_metrics_and_docs(server):
     assert requests.get(f"{server['url']}/healthz").json() == {"status": "ok"}
     assert requests.get(f"{server['url']}/readyz").json()["ready"] is True
     assert requests.get(f"{server['url']}/docs").status_code == 200
-    paths = requests.get(f"{server['url']}/openapi.json").json()["paths"]
+    document = requests.get(f"{server['url']}/openapi.json").json()
+    paths = document["paths"]
     assert "/v2/plan" in paths and paths["/v1/plan"]["post"]["deprecated"] is True
+    # the request part is typed JSON, so generated clients and fuzzers see its fields
+    body = paths["/v2/plan"]["post"]["requestBody"]["content"]["multipart/form-data"]
+    assert body["encoding"]["request"]["contentType"] == "application/json"
+    request = document["components"]["schemas"][body["schema"]["properties"]["request"]["$ref"].rsplit("/", 1)[1]]
+    assert {"intrinsics", "camera_pose", "method", "max_grasps", "options", "cell"} <= set(request["properties"])
+    from scenegrasp.api.schemas import PlanRequestModel
+
+    assert PlanRequestModel.model_validate(request["examples"][0]).method == "stg"
 
 
 @pytest.mark.parametrize("method", ["baseline", "stg", "sag"])

@@ -68,6 +68,14 @@ def cmd_bench(args) -> int:
             raise ValueError("bench table needs --out")
         print(json.dumps(run_table(args.objects or "dev", "dev-clutter", args.scenes, Path(args.out), args.camera, args.seed), indent=1))
         return 0
+    if args.protocol == "load":
+        from scenegrasp.bench.load import run_load
+
+        if not args.out:
+            raise ValueError("bench load needs --out")
+        clients = [int(c) for c in (args.clients or "1,2,4,8,16").split(",")]
+        print(json.dumps(run_load(clients, args.duration, args.method, Path(args.out), args.rate, args.url, args.max_queue), indent=1))
+        return 0
     if args.protocol == "latency":
         from scenegrasp.bench.latency import run_latency
 
@@ -268,10 +276,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scene)
 
     p = sub.add_parser("bench", help="measure planners in the simulated experiment")
-    p.add_argument("protocol", choices=["single", "clutter", "latency", "segmentation", "table"],
+    p.add_argument("protocol", choices=["single", "clutter", "latency", "segmentation", "table", "load"],
                    help="single / clutter: the paper's experiments; latency: the service's request latency over HTTP; "
                         "segmentation: perception's regions against the true objects in clutter (objects default: val); "
-                        "table: the estimated table against the true one in other world frames (objects default: dev)")
+                        "table: the estimated table against the true one in other world frames (objects default: dev); "
+                        "load: throughput and latency under N clients or an open-loop rate")
+    p.add_argument("--clients", help="load: closed-loop client counts, comma-separated (default 1,2,4,8,16)")
+    p.add_argument("--duration", type=float, default=20.0, help="load: seconds per run")
+    p.add_argument("--rate", type=float, default=0.0, help="load: also an open-loop run at this many requests per second")
+    p.add_argument("--method", default="stg", choices=["baseline", "stg", "sag"], help="load: the method asked for")
+    p.add_argument("--max-queue", type=int, default=None, help="load: --max-queue of the server started here")
     p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top")
     p.add_argument("--objects", help="object SPEC")
     p.add_argument("--angles", type=_floats, default=None,
@@ -287,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the real camera's model: Kinect 360 (640x480), RealSense D435 at 848x480 or 1280x720")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="folder for results.json, report.md and PNGs (latency: latency.json)")
-    p.add_argument("--url", default=None, help="latency: a running service (default: start one on loopback)")
+    p.add_argument("--url", default=None, help="latency, load: a running service (default: start one on loopback)")
     p.add_argument("--repeats", type=int, default=10, help="latency: requests per scene and method")
     p.set_defaults(func=cmd_bench)
 

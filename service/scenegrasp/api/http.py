@@ -19,16 +19,24 @@ import uuid
 from pathlib import Path
 
 from fastapi import FastAPI, File, Form, Request, UploadFile
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import generate_latest
 
-from scenegrasp.api.errors import CallerGone, outcome_of, token_matches
-from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, TooLarge, decode_depth, parse_request_json
+from scenegrasp.api.errors import CallerGone, Overloaded, outcome_of, token_matches
+from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, TooLarge, decode_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp.api.v1 import answer_to_v1, field_to_v1, request_from_v1
 
 log = logging.getLogger("scenegrasp.http")
+# The multipart body of POST /v2/plan as OpenAPI sees it: the ``request`` part is JSON of
+# PlanRequestModel (its schema is in the components), so generated clients and fuzzers see every field.
+PLAN_BODY = {"required": True, "content": {"multipart/form-data": {
+    "schema": {"type": "object", "required": ["depth", "request"], "properties": {
+        "depth": {"type": "string", "format": "binary", "description": ".npy float32 metres, or a 16-bit PNG of millimetres"},
+        "request": {"$ref": "#/components/schemas/PlanRequestModel"}}},
+    "encoding": {"request": {"contentType": "application/json"}}}}}
 DISCONNECT_POLL_S = 0.25  # s, how often a waiting request checks that its caller is still there
 VIEWER_DIR = Path(__file__).resolve().parent / "viewer"  # the /viewer page, three.js vendored (scripts/vendor_three.sh)
 
@@ -64,6 +72,18 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
             return JSONResponse({"error": {"field": "authorization", "message": "send the server's token: Authorization: Bearer TOKEN"},
                                  "request_id": request.headers.get("x-request-id", "")}, status_code=401,
                                 headers={"WWW-Authenticate": "Bearer"})
+        return await call_next(request)
+
+    @app.middleware("http")
+    async def refuse_when_full(request: Request, call_next):
+        """A full queue refuses a plan before its upload is read (errors.Overloaded: 429, Retry-After)."""
+        if request.method == "POST" and request.url.path in ("/v2/plan", "/v1/plan"):
+            try:
+                service.check_room()
+            except Overloaded as exc:
+                outcome = outcome_of(exc, request.headers.get("x-request-id", ""))
+                service.observe("http", "unknown", outcome.label, 0.0)
+                return _error(outcome.http_status, outcome.field, outcome.message, "", outcome.retry_after_s)
         return await call_next(request)
 
     @app.middleware("http")
@@ -113,7 +133,7 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
         service.observe("http", method, "ok", time.perf_counter() - t0)
         return JSONResponse(write_answer(answer), headers={"x-request-id": request_id})
 
-    @app.post("/v2/plan")
+    @app.post("/v2/plan", openapi_extra={"requestBody": PLAN_BODY})
     async def plan(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
                    request: str = Form(..., description="JSON of PlanRequestModel: intrinsics, camera_pose, method, max_grasps, options")):
         """Ranked 6-DoF grasps on one depth frame (the v2 contract; proto/scenegrasp/v2/planner.proto has the same names)."""
@@ -142,6 +162,19 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
         return _error(404, "request_id", f"no kept debug answer {request_id!r}", request_id)
 
     app.mount("/viewer", StaticFiles(directory=VIEWER_DIR, html=True), name="viewer")
+
+    def openapi() -> dict:
+        """FastAPI's document, with the request part's JSON schema (and its parts) among the components."""
+        if app.openapi_schema is None:
+            schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+            request = PlanRequestModel.model_json_schema(ref_template="#/components/schemas/{model}")
+            components = schema.setdefault("components", {}).setdefault("schemas", {})
+            components.update(request.pop("$defs", {}))
+            components["PlanRequestModel"] = request
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi
     return app
 
 

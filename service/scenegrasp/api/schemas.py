@@ -167,7 +167,10 @@ def read_cell_file(path: str) -> Cell:
 class PlanRequestModel(BaseModel):
     """The ``request`` part of POST /v2/plan; the same names as proto/scenegrasp/v2/planner.proto."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{
+        "intrinsics": {"fx_px": 570.3, "fy_px": 570.3, "cx_px": 319.5, "cy_px": 239.5},
+        "camera_pose": {"position_m": [0.6, -0.67, 0.72], "orientation_xyzw": [0.653, -0.653, 0.271, -0.271]},
+        "method": "stg", "max_grasps": 5, "options": {"seed": 0}}]})
     intrinsics: IntrinsicsModel
     camera_pose: PoseModel = Field(description="camera (OpenCV frame) to world")
     method: Literal["baseline", "stg", "sag"] = "stg"

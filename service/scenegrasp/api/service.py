@@ -111,14 +111,24 @@ class PlannerService:
                            f"not ready: {self.load_error or 'models are loading'}")
         with self._lock:
             if self._admitted >= self.max_queue:
-                wait = max(1, int(np.ceil(self._admitted * self._plan_seconds)))
-                raise Overloaded(f"{self._admitted} plans are queued, the most this server takes (--max-queue); retry in {wait} s", wait)
+                raise self._overloaded()
             self._admitted += 1
             self.queue.set(self._admitted)
         deadline = time.monotonic() + (request.options.timeout_s if deadline_s is None else deadline_s)
         future = self._worker.submit(self._plan, frame, request, transport, request_id, deadline)
         future.add_done_callback(self._done)
         return request_id, future
+
+    def check_room(self) -> None:
+        """Overloaded at once when the queue is full: the HTTP front door asks before it reads an
+        upload, so that a flood of refused requests costs the planning worker almost nothing."""
+        with self._lock:
+            if self._admitted >= self.max_queue:
+                raise self._overloaded()
+
+    def _overloaded(self) -> Overloaded:
+        wait = max(1, int(np.ceil(self._admitted * self._plan_seconds)))
+        return Overloaded(f"{self._admitted} plans are queued, the most this server takes (--max-queue); retry in {wait} s", wait)
 
     def _done(self, future: Future) -> None:
         """Every admitted plan ends here once: run, failed, not started (deadline) or cancelled."""
