@@ -258,6 +258,16 @@ def test_http_bad_json_oversize_and_timeout(server, frame):
     assert invalid and sum(float(line.split()[-1]) for line in invalid) >= 3
 
 
+def _bad_request_field(exc) -> str:
+    """The field of a gRPC error's google.rpc.BadRequest details."""
+    from google.rpc import error_details_pb2
+    from grpc_status import rpc_status
+
+    bad = error_details_pb2.BadRequest()
+    next(d for d in rpc_status.from_call(exc).details if d.Is(error_details_pb2.BadRequest.DESCRIPTOR)).Unpack(bad)
+    return bad.field_violations[0].field
+
+
 def test_grpc_bad_input_and_deadline(server, frame):
     from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
 
@@ -271,6 +281,7 @@ def test_grpc_bad_input_and_deadline(server, frame):
             with pytest.raises(grpc.RpcError) as err:
                 stub.Plan(_grpc_request(frame, **fields), timeout=30)
             assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT and name in err.value.details(), err.value.details()
+            assert _bad_request_field(err.value) == name
         with pytest.raises(grpc.RpcError) as err:
             stub.Plan(_grpc_request(frame), timeout=0.01)
         assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
@@ -331,6 +342,12 @@ def test_client_sends_a_cell_over_both_transports(server, frame):
         assert np.allclose(a.diagnostics["table"]["plane"][:3], [0, 0, 1], atol=0.01)
     with pytest.raises(ValueError, match="rigid"):
         PlannerClient(server["url"]).plan(frame.depth, frame.K, 2 * in_base)
+    from scenegrasp_client import PlannerError
+
+    for url in (server["url"], f"grpc://{server['grpc']}"):  # the field a bad request names reaches the caller
+        with pytest.raises(PlannerError) as err:
+            PlannerClient(url).plan(frame.depth, frame.K, in_base, cell={"table": {"height_m": 5.0}})
+        assert err.value.field.removeprefix("request.") == "cell.table", (url, err.value)
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,5 @@
 """Robot-side client of scenegrasp: the planner client (HTTP or gRPC), the MotionAdapter
-interface and execute_grasp. Installable alone: numpy, scipy, requests, grpcio, protobuf."""
+interface and execute_grasp. Installable alone: numpy, scipy, requests, grpcio, grpcio-status, protobuf."""
 
 from scenegrasp_client.motion import ExecutionResult, MotionAdapter, execute_first_feasible, execute_grasp
 from scenegrasp_client.planner import PlanAnswer, PlannedGrasp, PlannerClient, PlannerError

@@ -87,6 +87,21 @@ def _cell_message(cell: dict):
     return out
 
 
+def _bad_field(exc) -> tuple[str, str]:
+    """(field, description) of a gRPC error's google.rpc.BadRequest details, or ("", "")."""
+    from google.rpc import error_details_pb2
+    from grpc_status import rpc_status
+
+    status = rpc_status.from_call(exc)
+    for detail in status.details if status else []:
+        if detail.Is(error_details_pb2.BadRequest.DESCRIPTOR):
+            bad = error_details_pb2.BadRequest()
+            detail.Unpack(bad)
+            if bad.field_violations:
+                return bad.field_violations[0].field, bad.field_violations[0].description
+    return "", ""
+
+
 def _xyz(v) -> list[float]:
     return [v.x, v.y, v.z]
 
@@ -174,7 +189,8 @@ class PlannerClient:
         try:
             a = self._stub.Plan(request, timeout=self.timeout_s, metadata=self._metadata)
         except grpc.RpcError as exc:
-            raise PlannerError(exc.code().name, "", exc.details()) from None
+            field, message = _bad_field(exc)
+            raise PlannerError(exc.code().name, field, message or exc.details()) from None
         grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width_m, g.quality, g.object_id, g.view.name, g.score)
                   for g in a.grasps]
         objects = [{"id": o.id, "point_count": o.point_count, "centroid_m": _xyz(o.centroid_m), "bounds_min_m": _xyz(o.bounds_min_m),

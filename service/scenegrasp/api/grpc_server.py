@@ -2,7 +2,8 @@
 
 Thin: it turns the protobuf request into the same validated request model as HTTP, queues it on
 the service's worker and waits at most until the call's deadline. Status codes come from
-api/errors.py: INVALID_ARGUMENT with a message that names the field, UNAVAILABLE while the
+api/errors.py: INVALID_ARGUMENT with a message that names the field (and the field as
+``google.rpc.BadRequest`` details), UNAVAILABLE while the
 models load or when a method's model is not installed, DEADLINE_EXCEEDED past the deadline,
 INTERNAL (logged) for a failure of ours.
 """
@@ -16,8 +17,11 @@ from concurrent import futures
 
 import grpc
 import numpy as np
+from google.protobuf import any_pb2
+from google.rpc import error_details_pb2, status_pb2
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
+from grpc_status import rpc_status
 
 from scenegrasp.api.errors import outcome_of, token_matches
 from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, RequestError, TooLarge, check_depth, parse_request_json
@@ -144,8 +148,15 @@ class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
                 log.exception("plan failed", extra={"fields": {"request_id": request_id}})
             self.service.observe("grpc", method, outcome.label, time.perf_counter() - t0)
             field = outcome.field.removeprefix("request.")  # gRPC names fields as the proto does
-            message = f"{field}: {outcome.message}" if field and outcome.label == "invalid" else outcome.message
-            context.abort(getattr(grpc.StatusCode, outcome.grpc_code), message)
+            invalid = bool(field) and outcome.label == "invalid"
+            code = getattr(grpc.StatusCode, outcome.grpc_code)
+            message = f"{field}: {outcome.message}" if invalid else outcome.message
+            if invalid:  # the field also as google.rpc.BadRequest details, for clients that read them
+                violation = error_details_pb2.BadRequest.FieldViolation(field=field, description=outcome.message)
+                details = any_pb2.Any()
+                details.Pack(error_details_pb2.BadRequest(field_violations=[violation]))
+                context.abort_with_status(rpc_status.to_status(status_pb2.Status(code=code.value[0], message=message, details=[details])))
+            context.abort(code, message)
         self.service.observe("grpc", method, "ok", time.perf_counter() - t0)
         return _response(answer)
 
