@@ -133,7 +133,7 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
         service.observe("http", method, "ok", time.perf_counter() - t0)
         return JSONResponse(write_answer(answer), headers={"x-request-id": request_id})
 
-    @app.post("/v2/plan", openapi_extra={"requestBody": PLAN_BODY})
+    @app.post("/v2/plan")
     async def plan(http_request: Request, depth: UploadFile = File(..., description=".npy float32 metres or 16-bit PNG millimetres"),
                    request: str = Form(..., description="JSON of PlanRequestModel: intrinsics, camera_pose, method, max_grasps, options")):
         """Ranked 6-DoF grasps on one depth frame (the v2 contract; proto/scenegrasp/v2/planner.proto has the same names)."""
@@ -171,6 +171,10 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
             components = schema.setdefault("components", {}).setdefault("schemas", {})
             components.update(request.pop("$defs", {}))
             components["PlanRequestModel"] = request
+            operation = schema["paths"]["/v2/plan"]["post"]
+            generated = operation["requestBody"]["content"]["multipart/form-data"]["schema"]["$ref"].rsplit("/", 1)[1]
+            components.pop(generated, None)  # FastAPI's form model, where ``request`` is an opaque string
+            operation["requestBody"] = PLAN_BODY
             app.openapi_schema = schema
         return app.openapi_schema
 

@@ -1,0 +1,24 @@
+"""schemathesis against the served OpenAPI document (the CI-sized run; `st run` with more
+examples is the full one): no generated request to any route gets a 5xx, and the server is still
+ready afterwards."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import requests
+
+from scenegrasp.api.server import loopback_server
+
+ST = shutil.which("st") or str(Path(sys.executable).parent / "st")
+
+
+def test_no_generated_request_gets_a_server_error():
+    with loopback_server(timeout_s=180) as server:
+        run = subprocess.run([ST, "run", f"{server['url']}/openapi.json", "--checks", "not_a_server_error", "--max-examples", "300",
+                              "--request-timeout", "30", "--phases", "examples,fuzzing", "--seed", "1"],
+                             capture_output=True, text=True, timeout=900)
+        assert run.returncode == 0, run.stdout[-3000:]
+        assert "passed" in run.stdout and "Schema Error" not in run.stdout
+        assert requests.get(f"{server['url']}/readyz", timeout=5).status_code == 200 and server["proc"].poll() is None
