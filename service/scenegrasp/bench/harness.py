@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from scenegrasp.bench.planners import Planner
 from scenegrasp.core.cell import Cell
-from scenegrasp.core.geometry import invert, make_pose
+from scenegrasp.core.geometry import invert, is_identity, make_pose
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
 from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
@@ -64,19 +64,25 @@ def world_change(world_frame: str, rng: np.random.Generator) -> tuple[np.ndarray
         return invert(SIM_BASE), Cell()
     if world_frame != "random":
         raise ValueError(f"unknown world frame {world_frame!r}: use one of {', '.join(WORLD_FRAMES)}")
+    w = random_world_change(rng)
+    return w, Cell(robot_base=w @ SIM_BASE)
+
+
+def random_world_change(rng: np.random.Generator) -> np.ndarray:
+    """(4, 4) a random rigid change of the world: any yaw, up to MAX_SHIFT m sideways, the table
+    at a height in TABLE_HEIGHTS, tilted up to MAX_TILT."""
     axis = np.r_[rng.normal(size=2), 0.0]
     tilt = Rotation.from_rotvec(rng.uniform(0, MAX_TILT) * axis / np.linalg.norm(axis))
     turn = tilt * Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))
     shift = np.r_[rng.uniform(-MAX_SHIFT, MAX_SHIFT, 2) / np.sqrt(2), rng.uniform(*TABLE_HEIGHTS)]
-    w = make_pose(turn.as_matrix(), shift)
-    return w, Cell(robot_base=w @ SIM_BASE)
+    return make_pose(turn.as_matrix(), shift)
 
 
 def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool,
              change: tuple[np.ndarray, Cell]) -> tuple[Grasp | None, object, float, float]:
     """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best grasp in the simulator."""
     w, cell = change
-    told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not np.array_equal(w, np.eye(4)) else frame
+    told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not is_identity(w) else frame
     t0 = time.perf_counter()
     grasps = planner.plan(told)
     planning = time.perf_counter() - t0

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.core.geometry import invert, make_pose, quat_xyzw, transform_points
+from scenegrasp.core.geometry import invert, is_identity, make_pose, quat_xyzw, transform_points
 
 ROBOTS = ("panda", "fr3")
 DEFAULT_WORKSPACE = ((0.2, -0.5, -0.4), (0.9, 0.5, 0.7))  # m, (min, max) in the robot base frame
@@ -61,7 +61,7 @@ class Box:
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: which world points (N, 3) lie strictly inside."""
-        local = transform_points(invert(self.pose), points) if not np.array_equal(self.pose, np.eye(4)) else points
+        local = points if is_identity(self.pose) else transform_points(invert(self.pose), points)
         inside = (local[:, 0] > self.lo[0]) & (local[:, 0] < self.hi[0])  # axis by axis: 5x faster than one (N, 3) test
         for k in (1, 2):
             inside &= (local[:, k] > self.lo[k]) & (local[:, k] < self.hi[k])

@@ -21,6 +21,11 @@ def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     return pose
 
 
+def is_identity(pose: np.ndarray) -> bool:
+    """Whether ``pose`` (4, 4) is exactly the identity (the transforms that skip it keep their numbers bit for bit)."""
+    return np.array_equal(pose, np.eye(4))
+
+
 def invert(pose: np.ndarray) -> np.ndarray:
     """Inverse of a (4, 4) rigid transform."""
     rot, t = pose[:3, :3], pose[:3, 3]

@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 from scenegrasp.core.camera import backproject_valid
 from scenegrasp.core.cell import Cell, Table, cell_frame, find_table
 from scenegrasp.core.frame import Frame
-from scenegrasp.core.geometry import invert, transform_points
+from scenegrasp.core.geometry import invert, is_identity, transform_points
 
 TABLE_MARGIN = 0.010  # m, points lower than this above the table are table (3 sigma of the Kinect at 1.2 m)
 MAX_HEIGHT = 0.40  # m
@@ -78,9 +78,10 @@ def locate(frame: Frame, cell: Cell) -> Located:
     camera = frame.camera_pose[:3, 3]
     table = find_table(cell, pts, camera)
     pose = cell_frame(table, box, cell.robot_base)
-    height = pts[:, 2] if np.array_equal(pose, np.eye(4)) else pts @ pose[:3, 2] - pose[:3, 2] @ pose[:3, 3]
+    world_is_cell = is_identity(pose)
+    height = pts[:, 2] if world_is_cell else pts @ pose[:3, 2] - pose[:3, 2] @ pose[:3, 3]
     keep = (height > TABLE_MARGIN) & (height < MAX_HEIGHT)
-    pts = pts[keep] if np.array_equal(pose, np.eye(4)) else transform_points(invert(pose), pts[keep])
+    pts = pts[keep] if world_is_cell else transform_points(invert(pose), pts[keep])
     return Located(pts, pix[keep], pose, table, int(inside.sum()))
 
 

@@ -28,7 +28,7 @@ from scenegrasp.core.cell import Cell
 from scenegrasp.core.completion.complete import Completion, spread_at
 from scenegrasp.core.debug_scene import glb, planner_scene
 from scenegrasp.core.frame import Frame
-from scenegrasp.core.geometry import invert, transform_points
+from scenegrasp.core.geometry import invert, is_identity, transform_points
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, rank
@@ -159,7 +159,7 @@ class GraspPipeline:
         clock = StageClock()
         located = locate(frame, cell)
         to_cell = invert(located.cell_pose)
-        frame = replace(frame, camera_pose=to_cell @ frame.camera_pose) if not _identity(to_cell) else frame
+        frame = replace(frame, camera_pose=to_cell @ frame.camera_pose) if not is_identity(to_cell) else frame
         points, pixels = located.points, located.pixels
         diagnostics = {"points_in_workspace": located.in_workspace, "points_above_table": len(points),
                        "table": located.table.to_dict(), "object_count": 0, "candidates_per_view": {},
@@ -251,7 +251,7 @@ class GraspPipeline:
         with the debug scene when ``seen`` was kept (its time is ``timings_ms["debug"]``, not in the total)."""
         timings = dict(clock.timings_ms)
         timings["total"] = sum(timings.values())
-        grasps = [replace(g, pose=cell_pose @ g.pose) for g in grasps] if not _identity(cell_pose) else grasps
+        grasps = [replace(g, pose=cell_pose @ g.pose) for g in grasps] if not is_identity(cell_pose) else grasps
         result = PlanResult(grasps, objects, timings, self.model, diagnostics | {"empty_stage": empty_stage})
         if seen is not None:
             t0 = time.perf_counter()
@@ -264,14 +264,10 @@ class GraspPipeline:
         return result
 
 
-def _identity(pose: np.ndarray) -> bool:
-    return np.array_equal(pose, np.eye(4))
-
-
 def _found(object_id: int, points: np.ndarray, cell_pose: np.ndarray, mesh=None) -> ObjectFound:
     """What the answer says of one region, in the world: its observed ``points`` (N, 3, cell
     frame) and, when completed, its mesh; bounds are the world's axis-aligned box around them."""
     outline = mesh.vertices if mesh is not None else points
-    if not _identity(cell_pose):
+    if not is_identity(cell_pose):
         points, outline = transform_points(cell_pose, points), transform_points(cell_pose, outline)
     return ObjectFound(object_id, len(points), points.mean(axis=0).tolist(), [outline.min(axis=0).tolist(), outline.max(axis=0).tolist()])
