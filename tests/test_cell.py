@@ -9,6 +9,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from scenegrasp.bench.harness import random_world_change
 from scenegrasp.core.camera import KINECT, raycast_depth
 from scenegrasp.core.cell import Box, Cell, PlanInputError, cell_frame, find_table
 from scenegrasp.core.frame import Frame
@@ -19,14 +20,6 @@ from scenegrasp.core.perception import world_points
 from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
 
 DATA = Path(__file__).parent / "data"
-
-
-def _random_world(rng: np.random.Generator) -> np.ndarray:
-    """A random rigid change of the world: any yaw, up to 2 m sideways, the table at -0.5..1 m, tilted up to 5 deg."""
-    axis = np.r_[rng.normal(size=2), 0.0]
-    tilt = Rotation.from_rotvec(rng.uniform(0, np.deg2rad(5)) * axis / np.linalg.norm(axis))
-    turn = tilt * Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))
-    return make_pose(turn.as_matrix(), np.r_[rng.uniform(-1.4, 1.4, 2), rng.uniform(-0.5, 1.0)])
 
 
 def _seen(meshes, camera_pose, world_change=np.eye(4)) -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +87,7 @@ def test_cell_frame_of_the_simulated_cell_is_the_world():
 
 def test_cell_round_trips_through_its_json_and_a_world_change():
     rng = np.random.default_rng(0)
-    w = _random_world(rng)
+    w = random_world_change(rng)
     cell = Cell(SIM_BASE, (0.0, 0.0, 1.0, -0.1), Box(np.eye(4), np.array([-0.2, -0.2, 0.0]), np.array([0.2, 0.2, 0.5])), "fr3")
     again = Cell.from_dict(cell.to_dict())
     assert np.allclose(again.robot_base, cell.robot_base) and again.table == cell.table and again.robot == "fr3"
@@ -153,7 +146,7 @@ def test_best_grasp_does_not_depend_on_the_world_frame(pipeline, method):
         reference = pipeline.plan(frame, method, max_grasps=3, seed=5, cell=cell)
         assert reference.grasps
         for _ in range(3):
-            w = _random_world(rng)
+            w = random_world_change(rng)
             moved = pipeline.plan(replace(frame, camera_pose=w @ frame.camera_pose), method, max_grasps=3, seed=5, cell=cell.moved(w))
             assert moved.grasps, moved.diagnostics
             distance, angle = _same_grasp(w @ reference.grasps[0].pose, moved.grasps[0].pose)
