@@ -24,7 +24,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse,
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import generate_latest
 
-from scenegrasp.api.errors import CallerGone, Overloaded, outcome_of, token_matches
+from scenegrasp.api.errors import CallerGone, Outcome, Overloaded, outcome_of, token_matches
 from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, TooLarge, decode_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp.api.v1 import answer_to_v1, field_to_v1, request_from_v1
@@ -41,9 +41,14 @@ DISCONNECT_POLL_S = 0.25  # s, how often a waiting request checks that its calle
 VIEWER_DIR = Path(__file__).resolve().parent / "viewer"  # the /viewer page, three.js vendored (scripts/vendor_three.sh)
 
 
-def _error(status: int, field: str, message: str, request_id: str, retry_after_s: int | None = None) -> JSONResponse:
-    headers = {"Retry-After": str(retry_after_s)} if retry_after_s is not None else None
+def _error(status: int, field: str, message: str, request_id: str, headers: dict | None = None) -> JSONResponse:
     return JSONResponse({"error": {"field": field, "message": message}, "request_id": request_id}, status_code=status, headers=headers)
+
+
+def _refusal(outcome: Outcome, request_id: str, field: str | None = None) -> JSONResponse:
+    """The error reply of an errors.Outcome (a 429 with its Retry-After), naming ``field`` or the outcome's."""
+    headers = {"Retry-After": str(outcome.retry_after_s)} if outcome.retry_after_s is not None else None
+    return _error(outcome.http_status, outcome.field if field is None else field, outcome.message, request_id, headers)
 
 
 async def _answer(http_request: Request, future, timeout_s: float) -> dict:
@@ -69,9 +74,8 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
     async def authenticate(request: Request, call_next):
         if request.url.path != "/healthz" and not token_matches(token, request.headers.get("authorization")):
             service.observe("http", "unknown", "unauthenticated", 0.0)
-            return JSONResponse({"error": {"field": "authorization", "message": "send the server's token: Authorization: Bearer TOKEN"},
-                                 "request_id": request.headers.get("x-request-id", "")}, status_code=401,
-                                headers={"WWW-Authenticate": "Bearer"})
+            return _error(401, "authorization", "send the server's token: Authorization: Bearer TOKEN",
+                          request.headers.get("x-request-id", ""), {"WWW-Authenticate": "Bearer"})
         return await call_next(request)
 
     @app.middleware("http")
@@ -83,7 +87,7 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
             except Overloaded as exc:
                 outcome = outcome_of(exc, request.headers.get("x-request-id", ""))
                 service.observe("http", "unknown", outcome.label, 0.0)
-                return _error(outcome.http_status, outcome.field, outcome.message, "", outcome.retry_after_s)
+                return _refusal(outcome, "")
         return await call_next(request)
 
     @app.middleware("http")
@@ -93,7 +97,7 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
             request_id = request.headers.get("x-request-id", "")
             outcome = outcome_of(TooLarge("depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}"), request_id)
             service.observe("http", "unknown", outcome.label, 0.0)
-            return _error(outcome.http_status, outcome.field, outcome.message, request_id)
+            return _refusal(outcome, request_id)
         return await call_next(request)
 
     @app.get("/healthz")
@@ -129,7 +133,7 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
             if outcome.logged:
                 log.exception("plan failed", extra={"fields": {"request_id": request_id}})
             service.observe("http", method, outcome.label, time.perf_counter() - t0)
-            return _error(outcome.http_status, name_field(outcome.field), outcome.message, request_id, outcome.retry_after_s)
+            return _refusal(outcome, request_id, name_field(outcome.field))
         service.observe("http", method, "ok", time.perf_counter() - t0)
         return JSONResponse(write_answer(answer), headers={"x-request-id": request_id})
 
