@@ -1,21 +1,24 @@
 """Executing a planned grasp on a robot through a motion adapter.
 
-A ``MotionAdapter`` is the four things a grasp needs from an arm with a parallel gripper, in the
-world frame the planner answered in (the TCP frame of docs/conventions.md: z approach, y closing axis):
+A ``MotionAdapter`` is what a grasp needs from an arm with a parallel gripper, in the frame the
+planner answered in (the TCP frame of docs/conventions.md: z approach, y closing axis):
 
     open_gripper(width)      open the jaws to ``width`` m
-    move_to(tcp_pose)        move the TCP in a straight line to a (4, 4) pose; False if it cannot
-    close_gripper()          close until contact; True if something is held
+    move_to(tcp_pose)        move the TCP to a (4, 4) pose; False if it cannot (unreachable, a reflex)
+    close_gripper(width)     close on an object planned ``width`` m wide; True if something is held
+    holding()                True while something is held (after the lift: it did not slip out)
     move_home()              back to a safe start pose
 
-``execute_grasp`` runs the paper's sequence: open, pre-grasp STANDOFF behind the grasp along the
-approach, approach, close, lift LIFT straight up, home. ``execute_first_feasible`` tries the
-planner's ranked grasps until one can be approached (the paper executes the first kinematically
-feasible grasp), skipping those the network rates below MIN_QUALITY: in the benchmark, STG and
-SAG grasps rated under 0.5 held in 3 of 22 single-object trials and 0 of 92 clutter attempts
-(those rated 0.5 or more: 241 of 263 and 100 of 113), so a robot is better off asking again.
-Adapters: ``adapters.franky`` (a real Panda through franky), and the simulated
-world's adapter in the server package (``scenegrasp.sim.adapter``) for tests.
+``execute_grasp`` runs the paper's sequence: open to the planned width plus OPEN_MARGIN, pre-grasp
+STANDOFF behind the grasp along the approach, approach, close, lift LIFT straight up, check the
+object is still held, then (given a ``drop_pose``) carry it there and open, and go home.
+``execute_first_feasible`` tries the planner's ranked grasps until one can be approached (the
+paper executes the first kinematically feasible grasp), skipping those the network rates below
+MIN_QUALITY: in the benchmark, STG and SAG grasps rated under 0.5 held in 3 of 22 single-object
+trials and 0 of 92 clutter attempts (those rated 0.5 or more: 241 of 263 and 100 of 113), so a
+robot is better off asking again. Adapters: ``adapters.franky`` (a Franka FR3 or Panda through
+franky), and the floating hand of the simulated world in the server package
+(``scenegrasp.sim.adapter``) for tests.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 from scenegrasp_client.franka import LIFT, MAX_OPENING, STANDOFF
 
 MIN_QUALITY = 0.5  # the grasp network's success probability below which a grasp is not tried (its label threshold)
+OPEN_MARGIN = 0.02  # m, the jaws open this much wider than the planned width (a real cell's neighbours stay untouched)
 
 
 class MotionAdapter(Protocol):
@@ -35,15 +39,18 @@ class MotionAdapter(Protocol):
 
     def move_to(self, tcp_pose: np.ndarray) -> bool: ...
 
-    def close_gripper(self) -> bool: ...
+    def close_gripper(self, width: float) -> bool: ...
+
+    def holding(self) -> bool: ...
 
     def move_home(self) -> None: ...
 
 
 @dataclass
 class ExecutionResult:
-    """held: the gripper holds something after the lift; stage: where it stopped
-    ("done", "pre-grasp", "approach", "close", "lift", or "quality": no grasp rated high enough)."""
+    """held: the gripper held something after the lift; stage: where it stopped ("done",
+    "pre-grasp", "approach", "close", "lift", "drop", or "quality": no grasp rated high enough);
+    grasp_index: which of the ranked grasps was executed (-1: none)."""
 
     held: bool
     stage: str
@@ -56,16 +63,19 @@ def pre_grasp(tcp_pose: np.ndarray, standoff: float = STANDOFF) -> np.ndarray:
     return pose
 
 
-def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lift: float = LIFT) -> ExecutionResult:
-    """Run one grasp (anything with ``pose`` (4, 4) and ``width``) through ``adapter``."""
+def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lift: float = LIFT,
+                  drop_pose: np.ndarray | None = None) -> ExecutionResult:
+    """Run one grasp (anything with ``pose`` (4, 4) and ``width`` m) through ``adapter``; a held
+    object is carried to ``drop_pose`` (a (4, 4) TCP pose) and released there when one is given."""
     pose = np.asarray(grasp.pose, float)
-    adapter.open_gripper(MAX_OPENING)
+    adapter.open_gripper(min(MAX_OPENING, float(grasp.width) + OPEN_MARGIN))
     if not adapter.move_to(pre_grasp(pose, standoff)):
         return ExecutionResult(False, "pre-grasp")
     if not adapter.move_to(pose):
         adapter.move_home()
         return ExecutionResult(False, "approach")
-    if not adapter.close_gripper():
+    if not adapter.close_gripper(float(grasp.width)):
+        adapter.open_gripper(MAX_OPENING)
         adapter.move_to(pre_grasp(pose, standoff))
         adapter.move_home()
         return ExecutionResult(False, "close")
@@ -73,13 +83,22 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
     lifted[2, 3] += lift
     if not adapter.move_to(lifted):
         return ExecutionResult(False, "lift")
-    held = adapter.close_gripper()
+    held = adapter.holding()
+    if not held:
+        adapter.open_gripper(MAX_OPENING)
+        adapter.move_home()
+        return ExecutionResult(False, "lift")
+    if drop_pose is not None:
+        if not adapter.move_to(np.asarray(drop_pose, float)):
+            return ExecutionResult(True, "drop")
+        adapter.open_gripper(MAX_OPENING)
     adapter.move_home()
-    return ExecutionResult(held, "done" if held else "lift")
+    return ExecutionResult(True, "done")
 
 
 def execute_first_feasible(adapter: MotionAdapter, grasps: Sequence, standoff: float = STANDOFF,
-                           lift: float = LIFT, min_quality: float = MIN_QUALITY) -> ExecutionResult:
+                           lift: float = LIFT, min_quality: float = MIN_QUALITY,
+                           drop_pose: np.ndarray | None = None) -> ExecutionResult:
     """Try ``grasps`` (each with ``pose``, ``width`` and ``quality``) best first; skip those rated
     below ``min_quality`` (0 tries every one) and those whose pre-grasp pose cannot be reached."""
     tried = False
@@ -87,7 +106,7 @@ def execute_first_feasible(adapter: MotionAdapter, grasps: Sequence, standoff: f
         if grasp.quality < min_quality:
             continue
         tried = True
-        result = execute_grasp(adapter, grasp, standoff, lift)
+        result = execute_grasp(adapter, grasp, standoff, lift, drop_pose)
         if result.stage != "pre-grasp":
             result.grasp_index = k
             return result

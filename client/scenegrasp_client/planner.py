@@ -51,9 +51,17 @@ class PlannerError(RuntimeError):
         self.status, self.field, self.message = status, field, message
 
 
-def _pose_json(matrix: np.ndarray) -> dict:
+def pose_json(matrix: np.ndarray) -> dict:
     """(4, 4) rigid transform -> the wire's Pose: position_m and orientation_xyzw."""
     return {"position_m": matrix[:3, 3].tolist(), "orientation_xyzw": Rotation.from_matrix(matrix[:3, :3]).as_quat().tolist()}
+
+
+def pose_from_json(pose: dict) -> np.ndarray:
+    """The wire's Pose -> (4, 4) rigid transform."""
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_quat(pose["orientation_xyzw"]).as_matrix()
+    out[:3, 3] = pose["position_m"]
+    return out
 
 
 def _pose_message(pose: dict):
@@ -155,7 +163,7 @@ class PlannerClient:
         buf = io.BytesIO()
         np.save(buf, depth)
         body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
-                "camera_pose": _pose_json(camera_pose), "method": method, "max_grasps": max_grasps,
+                "camera_pose": pose_json(camera_pose), "method": method, "max_grasps": max_grasps,
                 "options": {"seed": seed, "sag_network": sag_network, "timeout_s": self.timeout_s, "debug": debug}}
         if cell is not None:
             body["cell"] = cell
@@ -182,7 +190,7 @@ class PlannerClient:
             depth=pb.DepthImage(width_px=depth.shape[1], height_px=depth.shape[0], encoding=pb.DEPTH_ENCODING_FLOAT32_M,
                                 data=depth.astype("<f4").tobytes()),
             intrinsics=pb.Intrinsics(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2]),
-            camera_pose=_pose_message(_pose_json(camera_pose)),
+            camera_pose=_pose_message(pose_json(camera_pose)),
             method=pb.Method.Value(f"METHOD_{method.upper()}"), max_grasps=max_grasps,
             options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}"), debug=debug),
             cell=_cell_message(cell) if cell is not None else None)

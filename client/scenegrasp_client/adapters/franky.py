@@ -1,53 +1,145 @@
-"""A Franka Panda through franky (https://github.com/TimSchneider42/franky), the real robot's adapter.
+"""A Franka arm (FR3 or Panda) and Franka Hand through franky, the robot's MotionAdapter.
 
-Never run: there is no robot here (franky needs libfranka and a real-time kernel), and the calls
-below were written from memory of franky's API, not checked against its documentation; check
-them on the robot PC before trusting this adapter. ``world_to_base`` (4, 4) maps the planner's world frame into the robot base frame
-(identity when the planner was told the robot base is the world origin). The planner's TCP frame
-is the Franka Hand's TCP frame (z approach, y finger motion), 103.4 mm past the flange, which is
-franky's default end effector.
+franky is the PyPI package ``franky-control`` 2.0 (https://github.com/TimSchneider42/franky);
+the calls below follow its own type stubs (``franky/_franky.pyi``) and run in the tests against
+franky-sim, a libfranka-protocol server with a MuJoCo FR3 (``scenegrasp bench cell``).
+
+Frames: poses are in the robot base frame (plan with the cell's robot base as the world, as the
+robot loop does). franky's default end effector is the Franka Hand's TCP, 103.4 mm past the
+flange and turned -45 deg about it, with z the approach and y the finger motion: the planner's TCP
+frame, so a planned pose is commanded as it is.
+
+Holding: franky's ``Gripper.grasp(width, ..., epsilon_inner, epsilon_outer)`` succeeds when the
+fingers stop within [width - epsilon_inner, width + epsilon_outer]. The adapter closes towards
+0 m with the grasp force (franky-sim's fingers hold the commanded width with a force-limited
+controller, so a close commanded at the object's own width squeezes with no force) and reports
+"held" only when the fingers stopped between HELD_MIN_WIDTH and the planned width plus
+``ArmSettings.width_tolerance``: a close on nothing ends at about 1.6 mm and is not held, although
+``grasp(0.0, ..., epsilon_outer=1.0)`` returns True for it.
+
+Errors: a move the robot refuses or aborts (a reflex, a joint or Cartesian limit) raises
+franky's ControlException; the adapter recovers the robot (``recover_from_errors``) and returns
+False, keeping the reason in ``last_error``. A lost connection or a gripper fault raises ArmError.
 """
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
+
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from scenegrasp_client.franka import READY_JOINTS
+from scenegrasp_client.franka import MAX_OPENING, READY_JOINTS
 
-GRASP_FORCE = 20.0  # N
-GRIPPER_SPEED = 0.05  # m/s
+HELD_MIN_WIDTH = 0.003  # m, fingers closed narrower than this hold nothing (an empty close ends near 1.6 mm)
+STILL_SPEED, STILL_TIMEOUT = 0.005, 2.0  # rad/s, s: a motion is over when every joint is this slow (or after the timeout)
 
 
-class FrankyAdapter:
-    def __init__(self, robot_ip: str, world_to_base: np.ndarray | None = None, relative_dynamics: float = 0.1,
-                 home_joints=READY_JOINTS):
+class ArmError(RuntimeError):
+    """The arm or the gripper cannot go on (connection lost, gripper fault): a person must look."""
+
+
+@dataclass(frozen=True)
+class ArmSettings:
+    """Every speed and force the adapter commands, in one place.
+
+    relative_dynamics: fraction of the arm's velocity, acceleration and jerk limits for every
+    motion (0.15 is a cautious first run; 1.0 is the arm's full limits); gripper_speed in
+    m/s; grasp_force in N (the Franka Hand holds 70 N continuously, 140 N at most);
+    width_tolerance in m: how much wider than planned the fingers may stop and still count as the
+    planned contact; realtime: enforce a PREEMPT_RT kernel (a real robot PC) or not (simulation).
+    """
+
+    relative_dynamics: float = 0.15
+    gripper_speed: float = 0.05
+    grasp_force: float = 20.0
+    width_tolerance: float = 0.01
+    realtime: bool = True
+
+
+class FrankyArm:
+    """``host``: the robot's FCI address (franky-sim: the loopback address it prints)."""
+
+    def __init__(self, host: str, settings: ArmSettings = ArmSettings(), home_joints=READY_JOINTS):
         import franky
 
-        self.franky = franky
-        self.robot = franky.Robot(robot_ip)
-        self.robot.relative_dynamics_factor = relative_dynamics
-        self.gripper = franky.Gripper(robot_ip)
-        self.world_to_base = np.eye(4) if world_to_base is None else np.asarray(world_to_base, float)
-        self.home_joints = list(home_joints)
-
-    def _affine(self, tcp_pose: np.ndarray):
-        pose = self.world_to_base @ np.asarray(tcp_pose, float)
-        return self.franky.Affine(pose[:3, 3].tolist(), Rotation.from_matrix(pose[:3, :3]).as_quat().tolist())
-
-    def open_gripper(self, width: float) -> None:
-        self.gripper.move(float(width), GRIPPER_SPEED)
-
-    def move_to(self, tcp_pose: np.ndarray) -> bool:
+        self.franky, self.settings, self.home_joints = franky, settings, list(home_joints)
+        # franky's exceptions derive from Python's Exception, not from one franky base class
+        self._faults = (franky.NetworkException, franky.ProtocolException, franky.IncompatibleVersionException,
+                        franky.RealtimeException, franky.CommandException, franky.GripperException,
+                        franky.InvalidOperationException)
+        realtime = franky.RealtimeConfig.Enforce if settings.realtime else franky.RealtimeConfig.Ignore
         try:
-            self.robot.move(self.franky.CartesianMotion(self._affine(tcp_pose)))
+            self.robot = franky.Robot(host, relative_dynamics_factor=settings.relative_dynamics, realtime_config=realtime)
+            self.gripper = franky.Gripper(host)
+        except self._faults as exc:
+            raise ArmError(f"cannot connect to the robot at {host}: {exc}") from exc
+        self.robot.recover_from_errors()
+        self.last_error = ""
+        self.last_close_width = float("nan")
+        self.held_width_max = MAX_OPENING
+
+    def tcp_pose(self) -> np.ndarray:
+        """(4, 4) the TCP in the robot base frame, from the robot's measured state."""
+        return np.asarray(self.robot.current_cartesian_state.pose.end_effector_pose.matrix, float)
+
+    def joints(self) -> np.ndarray:
+        """(7,) measured joint angles, rad."""
+        return np.asarray(self.robot.current_joint_state.position, float)
+
+    def _wait_still(self) -> None:
+        """franky returns when the motion's reference ends; the arm may still trail it (24 mm after a
+        0.4 s move in franky-sim): wait until it stands, so that grasps and images start there."""
+        end = time.monotonic() + STILL_TIMEOUT
+        while np.max(np.abs(self.robot.current_joint_state.velocity)) > STILL_SPEED and time.monotonic() < end:
+            time.sleep(0.01)
+
+    def _move(self, motion) -> bool:
+        try:
+            self.robot.move(motion)
+            self._wait_still()
+            self.last_error = ""
             return True
-        except Exception:  # franky raises on unreachable targets and reflex stops
+        except self.franky.ControlException as exc:
+            self.last_error = str(exc)
             self.robot.recover_from_errors()
             return False
+        except self._faults as exc:
+            raise ArmError(f"the arm stopped: {exc}") from exc
 
-    def close_gripper(self) -> bool:
-        return bool(self.gripper.grasp(0.0, GRIPPER_SPEED, GRASP_FORCE, epsilon_outer=1.0))
+    def move_to(self, tcp_pose: np.ndarray) -> bool:
+        """Straight-line Cartesian motion of the TCP to ``tcp_pose`` (4, 4), base frame."""
+        target = self.franky.Affine(np.asarray(tcp_pose, float))
+        return self._move(self.franky.CartesianMotion(target, self.franky.ReferenceType.Absolute))
+
+    def move_joints(self, joints) -> bool:
+        return self._move(self.franky.JointMotion(list(map(float, joints))))
 
     def move_home(self) -> None:
-        self.robot.move(self.franky.JointMotion(self.home_joints))
+        if not self.move_joints(self.home_joints):
+            raise ArmError(f"cannot move home: {self.last_error}")
+
+    def _gripper(self, call, *args, **kwargs):
+        try:
+            return call(*args, **kwargs)
+        except self._faults as exc:
+            raise ArmError(f"gripper: {exc}") from exc
+
+    def open_gripper(self, width: float) -> None:
+        width = float(np.clip(width, 0.0, min(MAX_OPENING, self.gripper.max_width or MAX_OPENING)))
+        if not self._gripper(self.gripper.move, width, self.settings.gripper_speed):
+            raise ArmError(f"gripper: cannot open to {width * 1000:.0f} mm")
+
+    def close_gripper(self, width: float) -> bool:
+        """Close with ``settings.grasp_force`` on an object planned ``width`` m wide; True if the
+        fingers stopped on something no wider than planned plus ``settings.width_tolerance``."""
+        s = self.settings
+        self.held_width_max = float(width) + s.width_tolerance
+        self._gripper(self.gripper.grasp, 0.0, s.gripper_speed, s.grasp_force,
+                      epsilon_inner=0.0, epsilon_outer=self.held_width_max)
+        return self.holding()
+
+    def holding(self) -> bool:
+        """The fingers stand between HELD_MIN_WIDTH and the width allowed by the last close."""
+        self.last_close_width = float(self.gripper.width)
+        return HELD_MIN_WIDTH <= self.last_close_width <= self.held_width_max

@@ -49,9 +49,14 @@ class SimAdapter:
         self.motion.hold(0.3)
         return self.world.table_geom not in {other for _, other in self.world.hand_contacts()}
 
-    def close_gripper(self) -> bool:
-        self.world.data.actuator("gripper").ctrl = -hand.MAX_OPENING / 2  # squeeze with the full finger force
+    def close_gripper(self, width: float) -> bool:
+        """Squeeze with the full finger force (``width``, the planned width, is not needed: the
+        simulator knows what the fingers touch)."""
+        self.world.data.actuator("gripper").ctrl = -hand.MAX_OPENING / 2
         self.motion.hold(0.6)
+        return self.holding()
+
+    def holding(self) -> bool:
         return held_object(self.world) is not None
 
     def move_home(self) -> None:

@@ -28,18 +28,21 @@ class DepthRenderer:
     """Renders depth (H, W) float32 metres (0 = nothing) and object masks (H, W) int32
     (0 = background or table, i + 1 = object i) of a World through its virtual camera.
 
-    Holds one MuJoCo renderer per image size; call ``close()`` (or use ``with``) when done.
+    ``world``: anything with ``model``, ``data`` and ``objects`` (body ``obj{i}`` is object i);
+    ``geom_groups``: the MJCF geom groups the camera sees (0: table and hand, 1: object visual
+    meshes; the FR3's visual meshes of franky-sim are group 2). Holds one MuJoCo renderer per image
+    size; call ``close()`` (or use ``with``) when done.
     """
 
-    def __init__(self, world):
+    def __init__(self, world, geom_groups=(0, 1)):
         self.world = world
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         model = world.model
         self._cam = model.camera("virtual").id
         self._option = mujoco.MjvOption()
         self._option.geomgroup[:] = 0
-        self._option.geomgroup[0] = 1  # table, hand
-        self._option.geomgroup[1] = 1  # object visual meshes
+        for group in geom_groups:
+            self._option.geomgroup[group] = 1
         body_to_obj = {model.body(f"obj{i}").id: i + 1 for i in range(len(world.objects))}
         self._geom_to_mask = np.array([body_to_obj.get(int(b), 0) for b in model.geom_bodyid] + [0], dtype=np.int32)
 
@@ -78,6 +81,13 @@ class DepthRenderer:
         mask = self._geom_to_mask[geom_ids]
         depth[(depth >= self.world.model.vis.map.zfar * self.world.model.stat.extent * 0.99) | (geom_ids < 0)] = 0.0
         return depth, mask
+
+    def render_colour(self, pose: np.ndarray, intr: Intrinsics) -> np.ndarray:
+        """(H, W, 3) uint8 colour image from the OpenCV camera-to-world ``pose`` (4, 4), for pictures."""
+        self._place_camera(pose, intr)
+        r = self._renderer(intr.width, intr.height)
+        r.update_scene(self.world.data, camera=self._cam, scene_option=self._option)
+        return r.render().copy()
 
     def close(self) -> None:
         for r in self._renderers.values():

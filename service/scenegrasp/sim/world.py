@@ -43,7 +43,7 @@ def _inertial(obj: ObjectModel) -> str:
             f'diaginertia="{_floats(np.maximum(evals, 1e-8))}"/>')
 
 
-def _object_xml(i: int, obj: ObjectModel) -> tuple[str, str]:
+def object_xml(i: int, obj: ObjectModel) -> tuple[str, str]:
     """(asset xml, body xml) of object ``i``: a visual mesh (group 1) and convex pieces (group 3)."""
     assets = [f'<mesh name="obj{i}_visual" vertex="{_floats(obj.mesh.vertices)}" face="{_floats(obj.mesh.faces)}"/>']
     geoms = [f'<geom name="obj{i}_visual" type="mesh" mesh="obj{i}_visual" group="1" contype="0" conaffinity="0" '
@@ -109,7 +109,7 @@ def _box_xml() -> str:
 
 def build_xml(objects: list[ObjectModel], with_hand: bool = True, with_box: bool = False) -> str:
     """The MJCF text of a world holding ``objects`` (parked below the table until placed)."""
-    assets, bodies = zip(*[_object_xml(i, o) for i, o in enumerate(objects)]) if objects else ((), ())
+    assets, bodies = zip(*[object_xml(i, o) for i, o in enumerate(objects)]) if objects else ((), ())
     return f"""<mujoco model="scenegrasp">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"><flag multiccd="enable"/></option>

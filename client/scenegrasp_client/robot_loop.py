@@ -1,0 +1,166 @@
+"""The robot-side loop: look, plan, pick, drop, until the table is clear.
+
+    scenegrasp-robot --cell cell.json --robot 172.16.0.2 --planner grpc://planner:50051 \\
+        --camera http://127.0.0.1:8765 --method stg --attempts 10 --out attempts.json
+
+Each attempt: move to where the camera sees the table (home for a fixed camera, the cell's
+``view_pose`` for a camera on the hand), capture, plan through the server (gRPC by default),
+execute the first feasible grasp (motion.execute_first_feasible), check it is held after the
+lift, carry it to ``drop_pose`` and open. The loop ends when the planner finds no object on the
+table ("clear"), or after ``attempts`` attempts. It runs unchanged on a real cell: the arm is any
+MotionAdapter with ``tcp_pose()`` (adapters.franky.FrankyArm), the camera any cameras.DepthCamera.
+
+Frames: the robot base frame is the world. The cell file (``RobotCell``, JSON) holds the plan
+request's ``cell`` (docs/conventions.md), the drop pose, and the camera: a fixed camera's
+camera-to-base pose, or a hand camera's hand-eye transform (camera-to-TCP) and the TCP pose it
+looks from; then camera_pose = the TCP's measured pose x hand_eye.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from scenegrasp_client.cameras import DepthCamera, HttpDepthCamera
+from scenegrasp_client.motion import MIN_QUALITY, execute_first_feasible
+from scenegrasp_client.planner import PlannerClient, PlannerError, pose_from_json, pose_json
+
+
+@dataclass
+class RobotCell:
+    """planner_cell: the plan request's cell (JSON form); drop_pose (4, 4) TCP pose, base frame,
+    over where picked objects go; camera "fixed" (camera_pose: camera-to-base) or "wrist"
+    (hand_eye: camera-to-TCP, view_pose: the TCP pose the camera looks from)."""
+
+    planner_cell: dict
+    drop_pose: np.ndarray
+    camera: str
+    camera_pose: np.ndarray | None = None
+    hand_eye: np.ndarray | None = None
+    view_pose: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.camera not in ("fixed", "wrist"):
+            raise ValueError(f"cell camera {self.camera!r}: use fixed or wrist")
+        needed = ("camera_pose",) if self.camera == "fixed" else ("hand_eye", "view_pose")
+        missing = [name for name in needed if getattr(self, name) is None]
+        if missing:
+            raise ValueError(f"a {self.camera} camera needs {' and '.join(missing)} in the cell file")
+
+    @classmethod
+    def from_json(cls, data: dict) -> "RobotCell":
+        def pose(key):
+            return None if data.get(key) is None else pose_from_json(data[key])
+
+        return cls(data.get("planner_cell", {}), pose("drop_pose"), data.get("camera", ""), pose("camera_pose"),
+                   pose("hand_eye"), pose("view_pose"))
+
+    def to_json(self) -> dict:
+        out = {"planner_cell": self.planner_cell, "camera": self.camera}
+        for key in ("drop_pose", "camera_pose", "hand_eye", "view_pose"):
+            if getattr(self, key) is not None:
+                out[key] = pose_json(getattr(self, key))
+        return out
+
+
+@dataclass
+class Attempt:
+    """One look-plan-pick cycle. stage: the execution's stage ("done", "close", "lift", ...),
+    "no grasp" (the planner answered none) or "clear" (it found no object); seconds per stage:
+    capture (including the move to the view pose), plan, motion."""
+
+    index: int
+    stage: str
+    held: bool
+    objects_seen: int
+    seconds: dict[str, float] = field(default_factory=dict)
+    grasp: dict | None = None
+    closed_width_m: float | None = None
+    arm_error: str = ""
+
+
+def look(arm, camera: DepthCamera, cell: RobotCell):
+    """Move where the camera sees the table, capture: (depth, K, camera-to-base pose)."""
+    if cell.camera == "wrist":
+        if not arm.move_to(cell.view_pose):
+            raise RuntimeError(f"cannot reach the view pose: {getattr(arm, 'last_error', '')}")
+        image = camera.capture()
+        return image.depth, image.K, arm.tcp_pose() @ cell.hand_eye
+    arm.move_home()
+    image = camera.capture()
+    return image.depth, image.K, cell.camera_pose
+
+
+def clear_table(arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCell, method: str = "stg",
+                attempts: int = 10, max_grasps: int = 10, min_quality: float = MIN_QUALITY,
+                on_attempt: Callable[[Attempt], None] | None = None) -> list[Attempt]:
+    """Pick until the planner sees no object or ``attempts`` are used; the attempts made."""
+    done: list[Attempt] = []
+    for k in range(attempts):
+        t0 = time.perf_counter()
+        depth, K, camera_pose = look(arm, camera, cell)
+        t1 = time.perf_counter()
+        answer = planner.plan(depth, K, camera_pose, method=method, max_grasps=max_grasps, seed=k, cell=cell.planner_cell)
+        t2 = time.perf_counter()
+        seconds = {"capture": t1 - t0, "plan": t2 - t1}
+        if not answer.objects:
+            done.append(Attempt(k, "clear", False, 0, seconds))
+        elif not answer.grasps:
+            done.append(Attempt(k, "no grasp", False, len(answer.objects), seconds))
+        else:
+            result = execute_first_feasible(arm, answer.grasps, min_quality=min_quality, drop_pose=cell.drop_pose)
+            seconds["motion"] = time.perf_counter() - t2
+            chosen = answer.grasps[result.grasp_index] if result.grasp_index >= 0 else None
+            done.append(Attempt(k, result.stage, result.held, len(answer.objects), seconds,
+                                None if chosen is None else {"pose": pose_json(chosen.pose), "width_m": chosen.width,
+                                                             "quality": chosen.quality, "object_id": chosen.object_id,
+                                                             "view": chosen.view, "rank": result.grasp_index},
+                                getattr(arm, "last_close_width", None), getattr(arm, "last_error", "")))
+        if on_attempt:
+            on_attempt(done[-1])
+        if done[-1].stage == "clear":
+            break
+    return done
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="scenegrasp-robot", description=__doc__.split("\n")[0])
+    p.add_argument("--cell", required=True, help="the robot cell file (JSON, robot_loop.RobotCell)")
+    p.add_argument("--robot", required=True, help="the robot's FCI address (franky-sim: the address it prints)")
+    p.add_argument("--planner", default="grpc://127.0.0.1:50051", help="grpc://host:port or http://host:port")
+    p.add_argument("--camera", required=True, help="http://host:port of a camera endpoint (cameras.HttpDepthCamera)")
+    p.add_argument("--method", default="stg", choices=["baseline", "stg", "sag"])
+    p.add_argument("--attempts", type=int, default=10)
+    p.add_argument("--dynamics", type=float, default=0.15, help="fraction of the arm's velocity/acceleration/jerk limits")
+    p.add_argument("--no-realtime", action="store_true", help="do not require a PREEMPT_RT kernel (simulation)")
+    p.add_argument("--out", help="write the attempts here (JSON)")
+    args = p.parse_args(argv)
+
+    from scenegrasp_client.adapters.franky import ArmError, ArmSettings, FrankyArm
+
+    with open(args.cell) as f:
+        cell = RobotCell.from_json(json.load(f))
+    planner = PlannerClient(args.planner)
+    try:
+        arm = FrankyArm(args.robot, ArmSettings(relative_dynamics=args.dynamics, realtime=not args.no_realtime))
+        attempts = clear_table(arm, HttpDepthCamera(args.camera), planner, cell, args.method, args.attempts,
+                               on_attempt=lambda a: print(json.dumps(asdict(a)), flush=True))
+    except (ArmError, PlannerError, RuntimeError) as exc:
+        print(f"scenegrasp-robot: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        planner.close()
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump([asdict(a) for a in attempts], f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
