@@ -105,21 +105,26 @@ def test_fr3_chain_has_the_panda_geometry_and_its_own_limits():
     panda, fr3 = ArmReach("panda"), ArmReach("fr3")
     q = np.random.default_rng(1).uniform(np.maximum(panda.lower, fr3.lower), np.minimum(panda.upper, fr3.upper), (20, 7))
     assert np.allclose(panda.forward(q)[0], fr3.forward(q)[0], atol=1e-9)
-    assert fr3.upper[3] == pytest.approx(-0.1169) and panda.upper[3] > fr3.upper[3]
-    assert fr3.lower[5] == pytest.approx(0.4398)
+    assert fr3.upper[3] == pytest.approx(-0.1518) and panda.upper[3] > fr3.upper[3]
+    assert fr3.lower[5] == pytest.approx(0.5445)
 
 
 def test_fr3_chain_matches_franky_sim():
-    franky_sim = pytest.importorskip("franky_sim", reason="franky-sim not installed (the robot extra)")
+    """Origins as in franky-sim's FR3 URDF, limits those its MuJoCo FR3 enforces."""
     import xml.etree.ElementTree as ET
 
-    source = Path(franky_sim.__file__).parent / "assets" / "fr3_clean.urdf"
-    theirs = {j.get("name"): j for j in ET.parse(source).getroot().iter("joint") if j.get("type") == "revolute"}
+    import franky_sim
+
+    assets = Path(franky_sim.__file__).parent / "assets"
+    theirs = {j.get("name"): j for j in ET.parse(assets / "fr3_clean.urdf").getroot().iter("joint") if j.get("type") == "revolute"}
+    enforced = {j.get("name").removeprefix("fr3_"): [float(v) for v in j.get("range").split()] for j in ET.parse(assets / "fr3.xml").getroot().iter("joint")
+                if j.get("name", "").startswith("fr3_joint")}
     ours = {j.get("name"): j for j in ET.parse(Path(ArmReach("fr3").urdf)).getroot().iter("joint") if j.get("type") == "revolute"}
-    assert set(ours) == set(theirs)
+    assert set(ours) == set(theirs) == set(enforced)
     for name, joint in ours.items():
-        for tag in ("origin", "limit"):
-            assert joint.find(tag).attrib.items() <= theirs[name].find(tag).attrib.items() | {("rpy", "0 0 0")}
+        assert joint.find("origin").attrib.items() <= theirs[name].find("origin").attrib.items() | {("rpy", "0 0 0")}
+        limit = joint.find("limit")
+        assert [float(limit.get("lower")), float(limit.get("upper"))] == enforced[name]
 
 
 @pytest.fixture(scope="module")

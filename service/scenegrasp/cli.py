@@ -54,6 +54,22 @@ def cmd_scene(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.protocol == "cell":
+        from scenegrasp.bench.cell import run_cell
+        from scenegrasp.sim.objects import object_names
+
+        if not args.objects or not args.out:
+            raise ValueError("bench cell needs --objects and --out")
+        if args.camera not in (None, "fixed", "wrist"):
+            raise ValueError(f"bench cell --camera {args.camera}: a robot cell's camera is fixed or wrist")
+        result = run_cell(object_names(args.objects), args.trials, args.camera or "fixed", args.method, Path(args.out),
+                          args.seed, args.clutter, args.dynamics, args.url and args.url.removeprefix("grpc://"))
+        print(json.dumps(result["summary"], indent=1))
+        print(f"wrote {args.out}/results.json, report.md and PNGs")
+        return 0
+    if args.camera in ("fixed", "wrist"):
+        raise ValueError(f"--camera {args.camera} is a robot cell's camera (bench cell); bench {args.protocol} takes kinect, d435 or d435-hd")
+    args.camera = args.camera or "kinect"
     if args.protocol == "segmentation":
         from scenegrasp.bench.segmentation import run
 
@@ -213,6 +229,22 @@ def cmd_serve(args) -> int:
     return 0
 
 
+def cmd_sim_cell(args) -> int:
+    from scenegrasp.sim.franky_cell import FrankyCell, serve
+    from scenegrasp.sim.objects import load_any
+
+    names = [n for n in args.names.split(",") if n]
+    objects = [load_any(n) for n in names]
+    if not objects or any(o is None for o in objects):
+        raise ValueError(f"--names {args.names!r}: every entry must be a usable object (sim/objects.py names or mesh files)")
+    cell = FrankyCell(objects, args.camera, args.seed)
+    try:
+        serve(cell, args.port, args.ready_file)
+    finally:
+        cell.close()
+    return 0
+
+
 def cmd_plan(args) -> int:
     import numpy as np
 
@@ -276,11 +308,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scene)
 
     p = sub.add_parser("bench", help="measure planners in the simulated experiment")
-    p.add_argument("protocol", choices=["single", "clutter", "latency", "segmentation", "table", "load"],
+    p.add_argument("protocol", choices=["single", "clutter", "latency", "segmentation", "table", "load", "cell"],
                    help="single / clutter: the paper's experiments; latency: the service's request latency over HTTP; "
                         "segmentation: perception's regions against the true objects in clutter (objects default: val); "
                         "table: the estimated table against the true one in other world frames (objects default: dev); "
-                        "load: throughput and latency under N clients or an open-loop rate")
+                        "load: throughput and latency under N clients or an open-loop rate; "
+                        "cell: the whole stack (planner, franky-sim FR3 cell, robot loop over franky) picking objects")
     p.add_argument("--clients", help="load: closed-loop client counts, comma-separated (default 1,2,4,8,16)")
     p.add_argument("--duration", type=float, default=20.0, help="load: seconds per run")
     p.add_argument("--rate", type=float, default=0.0, help="load: also an open-loop run at this many requests per second")
@@ -297,11 +330,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--world-frame", default="sim", choices=["sim", "base", "random"],
                    help="the frame the planner is told of each frame in: the simulator's own (and its cell), the robot base "
                         "frame (table estimated), or a random rigid transform per trial (table estimated)")
-    p.add_argument("--camera", default="kinect", choices=["kinect", "d435", "d435-hd"],
-                   help="the real camera's model: Kinect 360 (640x480), RealSense D435 at 848x480 or 1280x720")
+    p.add_argument("--camera", default=None, choices=["kinect", "d435", "d435-hd", "fixed", "wrist"],
+                   help="the real camera's model: Kinect 360 (640x480, the default), RealSense D435 at 848x480 or 1280x720; "
+                        "cell: fixed in the cell (Kinect, the default) or on the hand (D435)")
+    p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
+    p.add_argument("--clutter", type=int, default=0, help="cell: objects per scene drawn from --objects (0: one object per trial)")
+    p.add_argument("--dynamics", type=float, default=0.5, help="cell: the arm's relative dynamics factor")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="folder for results.json, report.md and PNGs (latency: latency.json)")
-    p.add_argument("--url", default=None, help="latency, load: a running service (default: start one on loopback)")
+    p.add_argument("--url", default=None, help="latency, load: a running service (default: start one on loopback); cell: its grpc://host:port")
     p.add_argument("--repeats", type=int, default=10, help="latency: requests per scene and method")
     p.set_defaults(func=cmd_bench)
 
@@ -330,6 +367,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keep-debug", type=int, default=0,
                    help="how many of the last debug answers /viewer lists (default 0: none kept; anyone who reaches the port sees them)")
     p.set_defaults(func=cmd_serve)
+
+    p = sub.add_parser("sim-cell", help="a simulated FR3 cell on franky-sim: the robot on a loopback address, its camera over HTTP")
+    p.add_argument("--names", required=True, help="objects on the table, comma-separated (e.g. 061_foam_brick,013_apple)")
+    p.add_argument("--camera", default="fixed", choices=["fixed", "wrist"], help="fixed in the cell (Kinect) or on the hand (D435)")
+    p.add_argument("--seed", type=int, default=0, help="object placement and sensor noise")
+    p.add_argument("--port", type=int, default=8765, help="the camera endpoint's port on 127.0.0.1 (0: any free one)")
+    p.add_argument("--ready-file", help="write {url, robot_host} here once serving")
+    p.set_defaults(func=cmd_sim_cell)
 
     p = sub.add_parser("plan", help="plan grasps for one frame file")
     p.add_argument("frame", help="frame .npz (docs/conventions.md)")

@@ -19,7 +19,11 @@ controller, so a close commanded at the object's own width squeezes with no forc
 
 Errors: a move the robot refuses or aborts (a reflex, a joint or Cartesian limit) raises
 franky's ControlException; the adapter recovers the robot (``recover_from_errors``) and returns
-False, keeping the reason in ``last_error``. A lost connection or a gripper fault raises ArmError.
+False, keeping the reason in ``last_error``. A move that ends (the arm standing still) away from
+its target, by more than ARRIVED_M / ARRIVED_RAD, returns False too: pressed against the table,
+stopped by an object, or sent beyond reach (franky-sim accepts an unreachable Cartesian target
+without an error and leaves the arm wherever its controller got to). A lost connection or a
+gripper fault raises ArmError.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from scenegrasp_client.franka import MAX_OPENING, READY_JOINTS
 
 HELD_MIN_WIDTH = 0.003  # m, fingers closed narrower than this hold nothing (an empty close ends near 1.6 mm)
 STILL_SPEED, STILL_TIMEOUT = 0.005, 2.0  # rad/s, s: a motion is over when every joint is this slow (or after the timeout)
+ARRIVED_M, ARRIVED_RAD, ARRIVED_JOINT_RAD = 0.005, np.deg2rad(3.0), 0.02  # a motion arrived when the arm stands this close
 
 
 class ArmError(RuntimeError):
@@ -94,12 +99,13 @@ class FrankyArm:
         while np.max(np.abs(self.robot.current_joint_state.velocity)) > STILL_SPEED and time.monotonic() < end:
             time.sleep(0.01)
 
-    def _move(self, motion) -> bool:
+    def _move(self, motion, miss) -> bool:
+        """Run ``motion``; ``miss()`` says how far from its target the arm stands ("" if arrived)."""
         try:
             self.robot.move(motion)
             self._wait_still()
-            self.last_error = ""
-            return True
+            self.last_error = miss()
+            return not self.last_error
         except self.franky.ControlException as exc:
             self.last_error = str(exc)
             self.robot.recover_from_errors()
@@ -109,11 +115,25 @@ class FrankyArm:
 
     def move_to(self, tcp_pose: np.ndarray) -> bool:
         """Straight-line Cartesian motion of the TCP to ``tcp_pose`` (4, 4), base frame."""
-        target = self.franky.Affine(np.asarray(tcp_pose, float))
-        return self._move(self.franky.CartesianMotion(target, self.franky.ReferenceType.Absolute))
+        tcp_pose = np.asarray(tcp_pose, float)
+
+        def miss() -> str:
+            now = self.tcp_pose()
+            off_m = float(np.linalg.norm(now[:3, 3] - tcp_pose[:3, 3]))
+            off_rad = float(np.arccos(np.clip((np.trace(now[:3, :3].T @ tcp_pose[:3, :3]) - 1) / 2, -1.0, 1.0)))
+            return "" if off_m <= ARRIVED_M and off_rad <= ARRIVED_RAD else \
+                f"stopped {off_m * 1000:.0f} mm and {np.rad2deg(off_rad):.1f} deg from the target"
+
+        return self._move(self.franky.CartesianMotion(self.franky.Affine(tcp_pose), self.franky.ReferenceType.Absolute), miss)
 
     def move_joints(self, joints) -> bool:
-        return self._move(self.franky.JointMotion(list(map(float, joints))))
+        joints = np.asarray(joints, float)
+
+        def miss() -> str:
+            off = float(np.max(np.abs(self.joints() - joints)))
+            return "" if off <= ARRIVED_JOINT_RAD else f"stopped {off:.3f} rad from the target joints"
+
+        return self._move(self.franky.JointMotion(joints.tolist()), miss)
 
     def move_home(self) -> None:
         if not self.move_joints(self.home_joints):

@@ -83,8 +83,9 @@ def _add_scene(sim, objects: list[ObjectModel], poses: list[np.ndarray]) -> None
     world = sim.worldbody
     world.remove(world.find("geom[@name='ground']"))
     (x0, y0), (x1, y1) = TABLE_MIN, TABLE_MAX
-    ET.SubElement(world, "geom", name="table", type="box", pos=f"{(x0 + x1) / 2} {(y0 + y1) / 2} -0.025",
-                  size=f"{(x1 - x0) / 2} {(y1 - y0) / 2} 0.025", friction=f"{TABLE_FRICTION} 0.005 0.0001",
+    # a solid block down to the floor: a thin top let a pressing hand tunnel through it
+    ET.SubElement(world, "geom", name="table", type="box", pos=f"{(x0 + x1) / 2} {(y0 + y1) / 2} {FLOOR_Z / 2}",
+                  size=f"{(x1 - x0) / 2} {(y1 - y0) / 2} {-FLOOR_Z / 2}", friction=f"{TABLE_FRICTION} 0.005 0.0001",
                   rgba="0.6 0.6 0.6 1")
     ET.SubElement(world, "geom", name="floor", type="plane", pos=f"0 0 {FLOOR_Z}", size="5 5 0.1", material="ground_checker")
     ET.SubElement(world, "camera", name="virtual", pos="0 0 1")
@@ -190,13 +191,15 @@ class FrankyCell:
         return buf.getvalue()
 
     def object_states(self) -> list[dict]:
-        """Each object's name, base-frame position, and whether it still lies on the table."""
+        """Each object's name, base-frame position, whether it still lies on the table, and whether
+        it lies in the drop zone (off the table on the side of DROP_POSE)."""
         data = self._snapshot_state()
         out = []
         for i, obj in enumerate(self.objects):
             p = data.body(f"obj{i}").xpos.copy()
             on_table = bool(p[2] > -0.05 and TABLE_MIN[0] <= p[0] <= TABLE_MAX[0] and TABLE_MIN[1] <= p[1] <= TABLE_MAX[1])
-            out.append({"name": obj.name, "position_m": p.tolist(), "on_table": on_table})
+            out.append({"name": obj.name, "position_m": p.tolist(), "on_table": on_table,
+                        "in_drop_zone": bool(not on_table and p[1] > TABLE_MAX[1])})
         return out
 
     def robot_cell(self) -> dict:

@@ -1,0 +1,66 @@
+"""The robot side against franky-sim: franky talks the libfranka protocol to a MuJoCo FR3 on loopback.
+
+The whole-stack test runs three processes (planner, cell, robot loop) as `bench cell` does.
+"""
+
+import numpy as np
+import pytest
+
+from scenegrasp.core.geometry import make_pose
+from scenegrasp.sim.franky_cell import DOWN, HAND_EYE, VIEW_POSE, FrankyCell
+from scenegrasp.sim.objects import load_objects
+from scenegrasp_client.adapters.franky import HELD_MIN_WIDTH, ArmSettings, FrankyArm
+
+SIM = ArmSettings(relative_dynamics=0.5, realtime=False)
+
+
+@pytest.fixture
+def cell_and_arm(request):
+    cell = FrankyCell(load_objects(request.param) if request.param else [], camera="wrist")
+    try:
+        yield cell, FrankyArm(cell.robot.hostname, SIM)
+    finally:
+        cell.close()
+
+
+@pytest.mark.parametrize("cell_and_arm", [""], indirect=True)
+def test_an_empty_close_is_not_held(cell_and_arm):
+    _, arm = cell_and_arm
+    arm.open_gripper(0.08)
+    # the pitfall: franky's grasp() with a wide window reports success on nothing at all
+    assert arm.gripper.grasp(0.0, 0.05, 20.0, epsilon_outer=1.0) is True
+    assert arm.gripper.width < HELD_MIN_WIDTH
+    arm.open_gripper(0.08)
+    assert arm.close_gripper(0.05) is False
+    assert arm.last_close_width < HELD_MIN_WIDTH and not arm.holding()
+
+
+@pytest.mark.parametrize("cell_and_arm", ["ycb:061_foam_brick"], indirect=True)
+def test_moves_report_arrival_and_the_hand_camera_follows_the_hand(cell_and_arm):
+    cell, arm = cell_and_arm
+    assert arm.move_to(VIEW_POSE), arm.last_error
+    assert np.allclose(arm.tcp_pose(), VIEW_POSE, atol=2e-3)
+    # the camera pose the robot side computes (measured TCP x hand-eye) is where the cell renders from
+    assert np.allclose(arm.tcp_pose() @ HAND_EYE, cell.camera_pose(), atol=1e-3)
+    # 1.5 m from the base is beyond the FR3's reach: the move ends elsewhere and says so
+    assert not arm.move_to(make_pose(DOWN, [1.5, 0.0, 0.3]))
+    assert "from the target" in arm.last_error
+    arm.move_home()  # and the arm comes back from wherever it stopped
+    assert np.allclose(arm.joints(), arm.home_joints, atol=0.02)
+
+
+def test_one_pick_through_the_whole_stack(tmp_path):
+    """Planner, cell and robot loop as separate processes: the brick is seen, planned, picked,
+    held after the lift and dropped in the drop zone, and the robot then sees a clear table."""
+    from scenegrasp.bench.cell import run_cell
+
+    result = run_cell(["061_foam_brick"], trials=1, camera="fixed", method="stg", out=tmp_path)
+    trial = result["trials"][0]
+    assert trial["robot_rc"] == 0, trial["robot_error"]
+    assert [a["stage"] for a in trial["attempts"]] == ["done", "clear"]
+    assert trial["attempts"][0]["picked"] and trial["objects_left"] == []
+    held_width = trial["attempts"][0]["closed_width_m"]
+    assert HELD_MIN_WIDTH < held_width <= trial["attempts"][0]["grasp"]["width_m"] + SIM.width_tolerance
+    summary = result["summary"]
+    assert summary["success_rate"] == 1.0 and summary["clearance"] == 1.0 and summary["picks_per_hour"] > 0
+    assert (tmp_path / "report.md").exists() and (tmp_path / trial["picture"]).stat().st_size > 10_000
