@@ -114,14 +114,18 @@ def clear_table(arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCel
         elif not answer.grasps:
             done.append(Attempt(k, "no grasp", False, len(answer.objects), seconds))
         else:
+            if hasattr(arm, "last_close_width"):  # FrankyArm's diagnostics: this attempt's close, not the last one's
+                arm.last_close_width = None
             result = execute_first_feasible(arm, answer.grasps, min_quality=min_quality, drop_pose=cell.drop_pose)
             seconds["motion"] = time.perf_counter() - t2
-            chosen = answer.grasps[result.grasp_index] if result.grasp_index >= 0 else None
-            done.append(Attempt(k, result.stage, result.held, len(answer.objects), seconds,
-                                None if chosen is None else {"pose": pose_json(chosen.pose), "width_m": chosen.width,
-                                                             "quality": chosen.quality, "object_id": chosen.object_id,
-                                                             "view": chosen.view, "rank": result.grasp_index},
-                                getattr(arm, "last_close_width", None), getattr(arm, "last_error", "")))
+            attempt = Attempt(k, result.stage, result.held, len(answer.objects), seconds)
+            if result.grasp_index >= 0:  # a grasp was executed: what it was, where the fingers closed, what stopped the arm
+                chosen = answer.grasps[result.grasp_index]
+                attempt.grasp = {"pose": pose_json(chosen.pose), "width_m": chosen.width, "quality": chosen.quality,
+                                 "object_id": chosen.object_id, "view": chosen.view, "rank": result.grasp_index}
+                attempt.closed_width_m = getattr(arm, "last_close_width", None)
+                attempt.arm_error = getattr(arm, "last_error", "")
+            done.append(attempt)
         if on_attempt:
             on_attempt(done[-1])
         if done[-1].stage == "clear":

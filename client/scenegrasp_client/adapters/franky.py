@@ -50,14 +50,15 @@ class ArmSettings:
 
     relative_dynamics: fraction of the arm's velocity, acceleration and jerk limits for every
     motion (0.15 is a cautious first run; 1.0 is the arm's full limits); gripper_speed in
-    m/s; grasp_force in N (the Franka Hand holds 70 N continuously, 140 N at most);
+    m/s; grasp_force in N (70 N: the Franka Hand's continuous grasping force, which the floating
+    hand of the simulated benchmark squeezes with too; 140 N at most);
     width_tolerance in m: how much wider than planned the fingers may stop and still count as the
     planned contact; realtime: enforce a PREEMPT_RT kernel (a real robot PC) or not (simulation).
     """
 
     relative_dynamics: float = 0.15
     gripper_speed: float = 0.05
-    grasp_force: float = 20.0
+    grasp_force: float = 70.0
     width_tolerance: float = 0.01
     realtime: bool = True
 
@@ -81,7 +82,7 @@ class FrankyArm:
             raise ArmError(f"cannot connect to the robot at {host}: {exc}") from exc
         self.robot.recover_from_errors()
         self.last_error = ""
-        self.last_close_width = float("nan")
+        self.last_close_width: float | None = None  # m, where the fingers stood at the last holding() check
         self.held_width_max = MAX_OPENING
 
     def tcp_pose(self) -> np.ndarray:
