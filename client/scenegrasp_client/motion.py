@@ -48,9 +48,11 @@ class MotionAdapter(Protocol):
 
 @dataclass
 class ExecutionResult:
-    """held: the gripper held something after the lift; stage: where it stopped ("done",
-    "pre-grasp", "approach", "close", "lift", "drop", or "quality": no grasp rated high enough);
-    grasp_index: which of the ranked grasps was executed (-1: none)."""
+    """held: the gripper held something after the lift; stage: where it stopped: "done",
+    "pre-grasp" / "approach" / "lift" / "drop" (that move failed), "close" (nothing between the
+    fingers), "slipped" (lifted, then nothing held), or "quality" (no grasp rated high enough);
+    grasp_index: which of the ranked grasps was executed (-1: none). After a failed lift or drop
+    the hand opens where it stands and goes home."""
 
     held: bool
     stage: str
@@ -82,18 +84,23 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
     lifted = pose.copy()
     lifted[2, 3] += lift
     if not adapter.move_to(lifted):
-        return ExecutionResult(False, "lift")
-    held = adapter.holding()
-    if not held:
-        adapter.open_gripper(MAX_OPENING)
-        adapter.move_home()
-        return ExecutionResult(False, "lift")
+        return _release(adapter, False, "lift")
+    if not adapter.holding():
+        return _release(adapter, False, "slipped")
     if drop_pose is not None:
         if not adapter.move_to(np.asarray(drop_pose, float)):
-            return ExecutionResult(True, "drop")
+            return _release(adapter, True, "drop")
         adapter.open_gripper(MAX_OPENING)
     adapter.move_home()
     return ExecutionResult(True, "done")
+
+
+def _release(adapter: MotionAdapter, held: bool, stage: str) -> ExecutionResult:
+    """Open where the arm stands (whatever is in the hand falls back there) and go home, so that
+    nothing rides along into the next look."""
+    adapter.open_gripper(MAX_OPENING)
+    adapter.move_home()
+    return ExecutionResult(held, stage)
 
 
 def execute_first_feasible(adapter: MotionAdapter, grasps: Sequence, standoff: float = STANDOFF,

@@ -31,6 +31,8 @@ from scenegrasp_client.cameras import DepthCamera, HttpDepthCamera
 from scenegrasp_client.motion import MIN_QUALITY, execute_first_feasible
 from scenegrasp_client.planner import PlannerClient, PlannerError, pose_from_json, pose_json
 
+CAMERA_MODES = ("fixed", "wrist")  # a camera fixed in the cell (eye-to-hand) or riding on the hand (eye-in-hand)
+
 
 @dataclass
 class RobotCell:
@@ -46,8 +48,10 @@ class RobotCell:
     view_pose: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.camera not in ("fixed", "wrist"):
-            raise ValueError(f"cell camera {self.camera!r}: use fixed or wrist")
+        if self.camera not in CAMERA_MODES:
+            raise ValueError(f"cell camera {self.camera!r}: use {' or '.join(CAMERA_MODES)}")
+        if self.drop_pose is None:
+            raise ValueError("the cell file needs a drop_pose (where picked objects are released)")
         needed = ("camera_pose",) if self.camera == "fixed" else ("hand_eye", "view_pose")
         missing = [name for name in needed if getattr(self, name) is None]
         if missing:
@@ -71,9 +75,11 @@ class RobotCell:
 
 @dataclass
 class Attempt:
-    """One look-plan-pick cycle. stage: the execution's stage ("done", "close", "lift", ...),
-    "no grasp" (the planner answered none) or "clear" (it found no object); seconds per stage:
-    capture (including the move to the view pose), plan, motion."""
+    """One look-plan-pick cycle. stage: the execution's stage (motion.ExecutionResult: "done",
+    "close", "slipped", ...), "no grasp" (the planner answered none) or "clear" (it found no
+    object); seconds per stage: capture (including the move to the view pose), plan, motion (when
+    a grasp was tried); grasp: the one executed; closed_width_m and arm_error (why moves failed):
+    from adapters that keep them (FrankyArm)."""
 
     index: int
     stage: str
@@ -114,17 +120,18 @@ def clear_table(arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCel
         elif not answer.grasps:
             done.append(Attempt(k, "no grasp", False, len(answer.objects), seconds))
         else:
-            if hasattr(arm, "last_close_width"):  # FrankyArm's diagnostics: this attempt's close, not the last one's
-                arm.last_close_width = None
+            if hasattr(arm, "reset_diagnostics"):  # FrankyArm: this attempt's close and errors, not the last one's
+                arm.reset_diagnostics()
             result = execute_first_feasible(arm, answer.grasps, min_quality=min_quality, drop_pose=cell.drop_pose)
-            seconds["motion"] = time.perf_counter() - t2
             attempt = Attempt(k, result.stage, result.held, len(answer.objects), seconds)
-            if result.grasp_index >= 0:  # a grasp was executed: what it was, where the fingers closed, what stopped the arm
+            if result.stage != "quality":  # the arm moved
+                seconds["motion"] = time.perf_counter() - t2
+                attempt.closed_width_m = getattr(arm, "last_close_width", None)
+                attempt.arm_error = "; ".join(getattr(arm, "errors", []))
+            if result.grasp_index >= 0:
                 chosen = answer.grasps[result.grasp_index]
                 attempt.grasp = {"pose": pose_json(chosen.pose), "width_m": chosen.width, "quality": chosen.quality,
                                  "object_id": chosen.object_id, "view": chosen.view, "rank": result.grasp_index}
-                attempt.closed_width_m = getattr(arm, "last_close_width", None)
-                attempt.arm_error = getattr(arm, "last_error", "")
             done.append(attempt)
         if on_attempt:
             on_attempt(done[-1])
@@ -146,23 +153,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="write the attempts here (JSON)")
     args = p.parse_args(argv)
 
+    import requests
+
     from scenegrasp_client.adapters.franky import ArmError, ArmSettings, FrankyArm
 
     with open(args.cell) as f:
         cell = RobotCell.from_json(json.load(f))
-    planner = PlannerClient(args.planner)
+    planner, attempts = PlannerClient(args.planner), []
+
+    def report(attempt: Attempt) -> None:
+        attempts.append(attempt)
+        print(json.dumps(asdict(attempt)), flush=True)
+
     try:
         arm = FrankyArm(args.robot, ArmSettings(relative_dynamics=args.dynamics, realtime=not args.no_realtime))
-        attempts = clear_table(arm, HttpDepthCamera(args.camera), planner, cell, args.method, args.attempts,
-                               on_attempt=lambda a: print(json.dumps(asdict(a)), flush=True))
-    except (ArmError, PlannerError, RuntimeError) as exc:
+        clear_table(arm, HttpDepthCamera(args.camera), planner, cell, args.method, args.attempts, on_attempt=report)
+    except (ArmError, PlannerError, RuntimeError, ValueError, requests.RequestException) as exc:
         print(f"scenegrasp-robot: {exc}", file=sys.stderr)
         return 1
     finally:
         planner.close()
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump([asdict(a) for a in attempts], f, indent=1)
+        if args.out:  # the attempts made, also when the loop ended early
+            with open(args.out, "w") as f:
+                json.dump([asdict(a) for a in attempts], f, indent=1)
     return 0
 
 

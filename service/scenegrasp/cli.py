@@ -8,6 +8,8 @@ import os
 import sys
 from pathlib import Path
 
+from scenegrasp_client.robot_loop import CAMERA_MODES
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 SINGLE_ANGLES = [30.0, 45.0, 90.0]  # deg, the paper's single-object camera angles
@@ -60,14 +62,16 @@ def cmd_bench(args) -> int:
 
         if not args.objects or not args.out:
             raise ValueError("bench cell needs --objects and --out")
-        if args.camera not in (None, "fixed", "wrist"):
-            raise ValueError(f"bench cell --camera {args.camera}: a robot cell's camera is fixed or wrist")
-        result = run_cell(object_names(args.objects), args.trials, args.camera or "fixed", args.method, Path(args.out),
+        if args.camera is not None and args.camera not in CAMERA_MODES:
+            raise ValueError(f"bench cell --camera {args.camera}: a robot cell's camera is {' or '.join(CAMERA_MODES)}")
+        if args.url and not args.url.startswith("grpc://"):
+            raise ValueError(f"bench cell --url {args.url}: the robot loop plans over gRPC, give grpc://host:port")
+        result = run_cell(object_names(args.objects), args.trials, args.camera or CAMERA_MODES[0], args.method, Path(args.out),
                           args.seed, args.clutter, args.dynamics, args.url and args.url.removeprefix("grpc://"))
         print(json.dumps(result["summary"], indent=1))
         print(f"wrote {args.out}/results.json, report.md and PNGs")
         return 0
-    if args.camera in ("fixed", "wrist"):
+    if args.camera in CAMERA_MODES:
         raise ValueError(f"--camera {args.camera} is a robot cell's camera (bench cell); bench {args.protocol} takes kinect, d435 or d435-hd")
     args.camera = args.camera or "kinect"
     if args.protocol == "segmentation":
@@ -330,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--world-frame", default="sim", choices=["sim", "base", "random"],
                    help="the frame the planner is told of each frame in: the simulator's own (and its cell), the robot base "
                         "frame (table estimated), or a random rigid transform per trial (table estimated)")
-    p.add_argument("--camera", default=None, choices=["kinect", "d435", "d435-hd", "fixed", "wrist"],
+    p.add_argument("--camera", default=None, choices=["kinect", "d435", "d435-hd", *CAMERA_MODES],
                    help="the real camera's model: Kinect 360 (640x480, the default), RealSense D435 at 848x480 or 1280x720; "
                         "cell: fixed in the cell (Kinect, the default) or on the hand (D435)")
     p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
@@ -370,7 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sim-cell", help="a simulated FR3 cell on franky-sim: the robot on a loopback address, its camera over HTTP")
     p.add_argument("--names", required=True, help="objects on the table, comma-separated (e.g. 061_foam_brick,013_apple)")
-    p.add_argument("--camera", default="fixed", choices=["fixed", "wrist"], help="fixed in the cell (Kinect) or on the hand (D435)")
+    p.add_argument("--camera", default="fixed", choices=CAMERA_MODES, help="fixed in the cell (Kinect) or on the hand (D435)")
     p.add_argument("--seed", type=int, default=0, help="object placement and sensor noise")
     p.add_argument("--port", type=int, default=8765, help="the camera endpoint's port on 127.0.0.1 (0: any free one)")
     p.add_argument("--ready-file", help="write {url, robot_host} here once serving")

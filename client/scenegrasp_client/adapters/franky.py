@@ -19,7 +19,7 @@ controller, so a close commanded at the object's own width squeezes with no forc
 
 Errors: a move the robot refuses or aborts (a reflex, a joint or Cartesian limit) raises
 franky's ControlException; the adapter recovers the robot (``recover_from_errors``) and returns
-False, keeping the reason in ``last_error``. A move that ends (the arm standing still) away from
+False, keeping the reason in ``errors`` (``last_error``: the latest). A move that ends (the arm standing still) away from
 its target, by more than ARRIVED_M / ARRIVED_RAD, returns False too: pressed against the table,
 stopped by an object, or sent beyond reach (franky-sim accepts an unreachable Cartesian target
 without an error and leaves the arm wherever its controller got to). A lost connection or a
@@ -78,12 +78,22 @@ class FrankyArm:
         try:
             self.robot = franky.Robot(host, relative_dynamics_factor=settings.relative_dynamics, realtime_config=realtime)
             self.gripper = franky.Gripper(host)
+            self.robot.recover_from_errors()
+            self.max_width = min(MAX_OPENING, self.gripper.max_width or MAX_OPENING)
         except self._faults as exc:
             raise ArmError(f"cannot connect to the robot at {host}: {exc}") from exc
-        self.robot.recover_from_errors()
-        self.last_error = ""
-        self.last_close_width: float | None = None  # m, where the fingers stood at the last holding() check
-        self.held_width_max = MAX_OPENING
+        self.held_width_max = 0.0  # m, the widest finger stance that counts as held (set by each close)
+        self.reset_diagnostics()
+
+    def reset_diagnostics(self) -> None:
+        """Forget what the last grasp left: ``errors`` (why moves failed, in order) and
+        ``last_close_width`` (m, where the fingers stood at the last holding() check)."""
+        self.errors: list[str] = []
+        self.last_close_width: float | None = None
+
+    @property
+    def last_error(self) -> str:
+        return self.errors[-1] if self.errors else ""
 
     def tcp_pose(self) -> np.ndarray:
         """(4, 4) the TCP in the robot base frame, from the robot's measured state."""
@@ -100,19 +110,27 @@ class FrankyArm:
         while np.max(np.abs(self.robot.current_joint_state.velocity)) > STILL_SPEED and time.monotonic() < end:
             time.sleep(0.01)
 
-    def _move(self, motion, miss) -> bool:
-        """Run ``motion``; ``miss()`` says how far from its target the arm stands ("" if arrived)."""
+    def _move(self, motion, miss, what: str) -> bool:
+        """Run ``motion``; ``miss()`` says how far from its target the arm stands ("" if arrived).
+        A failure's reason, prefixed by ``what``, goes to ``errors``."""
         try:
             self.robot.move(motion)
             self._wait_still()
-            self.last_error = miss()
-            return not self.last_error
+            error = miss()
         except self.franky.ControlException as exc:
-            self.last_error = str(exc)
-            self.robot.recover_from_errors()
-            return False
+            error = str(exc)
+            self._recover()
         except self._faults as exc:
             raise ArmError(f"the arm stopped: {exc}") from exc
+        if error:
+            self.errors.append(f"{what}: {error}")
+        return not error
+
+    def _recover(self) -> None:
+        try:
+            self.robot.recover_from_errors()
+        except self._faults as exc:
+            raise ArmError(f"cannot recover the arm: {exc}") from exc
 
     def move_to(self, tcp_pose: np.ndarray) -> bool:
         """Straight-line Cartesian motion of the TCP to ``tcp_pose`` (4, 4), base frame."""
@@ -125,7 +143,8 @@ class FrankyArm:
             return "" if off_m <= ARRIVED_M and off_rad <= ARRIVED_RAD else \
                 f"stopped {off_m * 1000:.0f} mm and {np.rad2deg(off_rad):.1f} deg from the target"
 
-        return self._move(self.franky.CartesianMotion(self.franky.Affine(tcp_pose), self.franky.ReferenceType.Absolute), miss)
+        target = self.franky.CartesianMotion(self.franky.Affine(tcp_pose), self.franky.ReferenceType.Absolute)
+        return self._move(target, miss, f"move to {np.round(tcp_pose[:3, 3], 3).tolist()}")
 
     def move_joints(self, joints) -> bool:
         joints = np.asarray(joints, float)
@@ -134,7 +153,7 @@ class FrankyArm:
             off = float(np.max(np.abs(self.joints() - joints)))
             return "" if off <= ARRIVED_JOINT_RAD else f"stopped {off:.3f} rad from the target joints"
 
-        return self._move(self.franky.JointMotion(joints.tolist()), miss)
+        return self._move(self.franky.JointMotion(joints.tolist()), miss, "joint move")
 
     def move_home(self) -> None:
         if not self.move_joints(self.home_joints):
@@ -147,7 +166,7 @@ class FrankyArm:
             raise ArmError(f"gripper: {exc}") from exc
 
     def open_gripper(self, width: float) -> None:
-        width = float(np.clip(width, 0.0, min(MAX_OPENING, self.gripper.max_width or MAX_OPENING)))
+        width = float(np.clip(width, 0.0, self.max_width))
         if not self._gripper(self.gripper.move, width, self.settings.gripper_speed):
             raise ArmError(f"gripper: cannot open to {width * 1000:.0f} mm")
 
@@ -162,5 +181,5 @@ class FrankyArm:
 
     def holding(self) -> bool:
         """The fingers stand between HELD_MIN_WIDTH and the width allowed by the last close."""
-        self.last_close_width = float(self.gripper.width)
+        self.last_close_width = float(self._gripper(lambda: self.gripper.width))
         return HELD_MIN_WIDTH <= self.last_close_width <= self.held_width_max

@@ -21,14 +21,17 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections import Counter
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
 
 ATTEMPTS_SINGLE = 3
 READY_TIMEOUT_S = 180.0  # s, a cell's start: loading meshes (convex pieces cached after the first run) and franky-sim
+ATTEMPT_TIMEOUT_S = 120.0  # s, a robot loop still running after this many seconds per attempt is stopped
 
 
 def _get(url: str, path: str):
@@ -41,28 +44,32 @@ def _get(url: str, path: str):
 
 def _start_cell(names: list[str], camera: str, seed: int, workdir: Path):
     ready = workdir / "ready.json"
-    log = open(workdir / "cell.log", "w")
-    proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "sim-cell", "--names", ",".join(names), "--camera", camera,
-                             "--seed", str(seed), "--port", "0", "--ready-file", str(ready)],
-                            stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
+    with open(workdir / "cell.log", "w") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "scenegrasp.cli", "sim-cell", "--names", ",".join(names), "--camera", camera,
+                                 "--seed", str(seed), "--port", "0", "--ready-file", str(ready)],
+                                stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"MUJOCO_GL": "egl"})
     deadline = time.time() + READY_TIMEOUT_S
     while not ready.exists():
         if proc.poll() is not None or time.time() > deadline:
-            proc.kill()
+            _stop(proc)
             raise RuntimeError(f"sim-cell did not start: {(workdir / 'cell.log').read_text()[-2000:]}")
         time.sleep(0.2)
     return proc, json.loads(ready.read_text())
 
 
-def _stop_cell(proc, url: str) -> None:
+def _stop(proc, url: str | None = None) -> None:
+    """Stop a process (a cell: asked first over its endpoint), and reap it."""
     import requests
 
-    try:
-        requests.post(url + "/shutdown", timeout=10)
-        proc.wait(timeout=30)
-    except Exception:
+    if proc.poll() is None and url:
+        try:
+            requests.post(url + "/shutdown", timeout=10)
+            proc.wait(timeout=30)
+        except Exception:
+            pass
+    if proc.poll() is None:
         proc.kill()
-        proc.wait()
+    proc.wait()
 
 
 def run_trial(names: list[str], camera: str, method: str, seed: int, attempts: int, planner_grpc: str,
@@ -70,17 +77,20 @@ def run_trial(names: list[str], camera: str, method: str, seed: int, attempts: i
     """One cell with ``names`` on the table, cleared by the robot loop; the trial's record."""
     workdir.mkdir(parents=True, exist_ok=True)
     proc, ready = _start_cell(names, camera, seed, workdir)
-    url = ready["url"]
+    url, robot, records = ready["url"], None, []
     try:
         info = _get(url, "/info")
         (workdir / "cell.json").write_text(json.dumps(info["robot_cell"], indent=1))
         (workdir / "before.png").write_bytes(_get(url, "/snapshot"))
         in_zone = sum(o["in_drop_zone"] for o in _get(url, "/objects"))
-        robot = subprocess.Popen([sys.executable, "-m", "scenegrasp_client.robot_loop", "--cell", str(workdir / "cell.json"),
-                                  "--robot", info["robot_host"], "--planner", f"grpc://{planner_grpc}", "--camera", url,
-                                  "--method", method, "--attempts", str(attempts), "--dynamics", str(dynamics), "--no-realtime"],
-                                 stdout=subprocess.PIPE, stderr=open(workdir / "robot.log", "w"), text=True)
-        t0, records = time.perf_counter(), []
+        with open(workdir / "robot.log", "w") as log:
+            robot = subprocess.Popen([sys.executable, "-m", "scenegrasp_client.robot_loop", "--cell", str(workdir / "cell.json"),
+                                      "--robot", info["robot_host"], "--planner", f"grpc://{planner_grpc}", "--camera", url,
+                                      "--method", method, "--attempts", str(attempts), "--dynamics", str(dynamics), "--no-realtime"],
+                                     stdout=subprocess.PIPE, stderr=log, text=True)
+        watchdog = threading.Timer(ATTEMPT_TIMEOUT_S * attempts, robot.kill)  # a robot stuck in a move ends the trial
+        watchdog.start()
+        t0 = time.perf_counter()
         for line in robot.stdout:
             attempt = json.loads(line)
             now = sum(o["in_drop_zone"] for o in _get(url, "/objects"))
@@ -88,11 +98,14 @@ def run_trial(names: list[str], camera: str, method: str, seed: int, attempts: i
             attempt["picked"] = bool(attempt["held"] and attempt["arrived_in_drop_zone"] > 0)
             records.append(attempt)
         robot.wait()
+        watchdog.cancel()
         wall = time.perf_counter() - t0
         objects = _get(url, "/objects")
         (workdir / "after.png").write_bytes(_get(url, "/snapshot"))
     finally:
-        _stop_cell(proc, url)
+        if robot is not None:
+            _stop(robot)
+        _stop(proc, url)
     return {"names": names, "camera": camera, "method": method, "seed": seed, "attempts": records, "robot_rc": robot.returncode,
             "robot_error": (workdir / "robot.log").read_text()[-1000:] if robot.returncode else "",
             "objects_left": [o["name"] for o in objects if o["on_table"]],
@@ -105,8 +118,10 @@ def summarise(trials: list[dict]) -> dict:
     picks = sum(a["picked"] for a in tried)
     placed = sum(len(t["names"]) for t in trials)
     wall = sum(t["wall_s"] for t in trials)
-    stages = {k: float(np.median([a["seconds"][k] for a in tried if k in a["seconds"]] or [np.nan]))
-              for k in ("capture", "plan", "motion")}
+    stages = {}
+    for k in ("capture", "plan", "motion"):
+        values = [a["seconds"][k] for a in tried if k in a["seconds"]]
+        stages[k] = float(np.median(values)) if values else None
     return {"trials": len(trials), "attempts": len(tried), "picks": picks,
             "success_rate": picks / len(tried) if tried else 0.0,
             "first_attempt_success": float(np.mean([bool(t["attempts"]) and t["attempts"][0]["picked"] for t in trials])),
@@ -170,9 +185,9 @@ def run_cell(names: list[str], trials: int, camera: str, method: str, out: Path,
             records.append(trial)
     summary = summarise(records)
     meta = {"names": names, "trials": trials, "camera": camera, "method": method, "seed": seed, "clutter": clutter,
-            "dynamics": dynamics, "robot": "fr3 (franky-sim 1.0.4, franky-control 2.0.0)"}
+            "dynamics": dynamics, "robot": f"fr3 (franky-sim {version('franky-sim')}, franky-control {version('franky-control')})"}
     result = {"meta": meta, "summary": summary, "trials": records}
-    (out / "results.json").write_text(json.dumps(result, indent=1))
+    (out / "results.json").write_text(json.dumps(result, indent=1, allow_nan=False))
     _write_report(out, result)
     return result
 
@@ -184,8 +199,8 @@ def _write_report(out: Path, result: dict) -> None:
              "| attempts | picks | success per attempt | first-attempt success | clearance | picks per hour | capture s | plan s | motion s |",
              "|---|---|---|---|---|---|---|---|---|",
              f"| {s['attempts']} | {s['picks']} | {s['success_rate']:.1%} | {s['first_attempt_success']:.1%} | {s['clearance']:.1%} "
-             f"| {s['picks_per_hour']:.0f} | {s['median_seconds']['capture']:.2f} | {s['median_seconds']['plan']:.2f} "
-             f"| {s['median_seconds']['motion']:.1f} |", "",
+             f"| {s['picks_per_hour']:.0f} | " + " | ".join("-" if s["median_seconds"][k] is None else f"{s['median_seconds'][k]:.2f}"
+                                                       for k in ("capture", "plan", "motion")) + " |", "",
              f"Stages: {s['stages']}; held but nothing arrived: {s['held_but_not_arrived']}; pushed off the table: "
              f"{s['pushed_off']}; robot loops that failed: {s['robot_failures']}.", ""]
     for t in result["trials"]:

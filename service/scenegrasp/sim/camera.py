@@ -53,6 +53,8 @@ class DepthRenderer:
         return self._renderers[key]
 
     def _place_camera(self, pose: np.ndarray, intr: Intrinsics) -> None:
+        """Re-pose the virtual camera: writes the model's camera fields only, which physics never
+        reads (so a model stepped in another thread may be rendered from)."""
         model, c = self.world.model, self._cam
         model.cam_pos[c] = pose[:3, 3]
         model.cam_quat[c] = quat_xyzw_to_wxyz(quat_xyzw(pose[:3, :3] @ CV_TO_GL))

@@ -12,8 +12,9 @@ robot. This module adds to franky-sim's MJCF scene, in the robot base frame (the
   HAND_EYE from the TCP, looking along the approach axis).
 
 The loop steps MuJoCo at 1 kHz in a thread, as franky-sim's own loop does, under a lock; the
-camera copies the state under that lock and renders the copy outside it, so a render does not
-stall the robot's 1 kHz protocol.
+camera copies the state under that lock and renders the copy outside it, so a render holds the
+loop only for the copy (Python's GIL may still delay a tick). Should the loop die, the endpoint
+answers 500 with the reason instead of serving a frozen state.
 
 A loopback HTTP endpoint is the cell's camera driver and the benchmark's referee:
 GET /capture (.npz: depth, K), GET /info (the robot's address and the robot cell file of
@@ -37,11 +38,11 @@ import numpy as np
 
 from scenegrasp.core.camera import D435, KINECT, Intrinsics
 from scenegrasp.core.geometry import camera_on_sphere, make_pose, quat_xyzw, quat_xyzw_to_wxyz, rotation_z
-from scenegrasp.sim.camera import DepthRenderer
+from scenegrasp.sim.camera import REAL_CAMERA_DISTANCE, DepthRenderer
 from scenegrasp.sim.objects import ObjectModel
 from scenegrasp.sim.sensor import d435_depth, kinect_depth
 from scenegrasp.sim.world import MAX_RENDER, TABLE_FRICTION, object_xml, resting_height, stable_orientation
-from scenegrasp_client.franka import READY_JOINTS
+from scenegrasp_client.franka import READY_JOINTS, TCP_OFFSET
 from scenegrasp_client.planner import pose_json
 
 TABLE_MIN, TABLE_MAX = (-0.10, -0.45), (0.85, 0.45)  # m, the table top's extent in x and y (base frame)
@@ -49,14 +50,13 @@ FLOOR_Z = -0.75  # m
 PICK_CENTRE = np.array([0.50, 0.0])  # m, where objects are placed (base frame)
 PICK_HALF = 0.12  # m, half-side of the square objects of a clutter scene are placed in
 WORKSPACE = {"min_m": [0.30, -0.20, -0.02], "max_m": [0.70, 0.20, 0.40]}  # the planner's workspace box, base frame
-TCP_OFFSET = 0.1034  # m, the Franka Hand's TCP beyond its hand body along z (franky's default end effector)
 DOWN = np.diag([1.0, -1.0, -1.0])  # TCP orientation pointing straight down, fingers along base y
 DROP_POSE = make_pose(DOWN, [0.35, 0.55, 0.25])  # TCP over the floor beside the table (y > TABLE_MAX)
-FIXED_CAMERA = camera_on_sphere(np.r_[PICK_CENTRE, 0.05], 0.95, np.deg2rad(45.0), np.deg2rad(90.0))  # from +x
+FIXED_CAMERA = camera_on_sphere(np.r_[PICK_CENTRE, 0.05], REAL_CAMERA_DISTANCE, np.deg2rad(45.0), np.deg2rad(90.0))  # from +x
 # the camera on the hand: 65 mm beside the TCP axis along the TCP's x (clear of the fingers, which
 # move along y) and 100 mm behind the TCP, optical axis along the approach (camera-to-TCP)
 HAND_EYE = make_pose(np.eye(3), [0.065, 0.0, -0.10])
-VIEW_POSE = make_pose(DOWN, [PICK_CENTRE[0] - 0.065, 0.0, 0.42])  # TCP pose the hand camera looks from: 0.52 m up
+VIEW_POSE = make_pose(DOWN, [PICK_CENTRE[0] - HAND_EYE[0, 3], 0.0, 0.42])  # the hand camera 0.52 m above PICK_CENTRE
 CAMERAS = {"fixed": (KINECT, kinect_depth), "wrist": (D435, d435_depth)}  # (intrinsics, sensor model)
 SNAPSHOT_CAMERA = camera_on_sphere(np.array([0.35, 0.1, 0.1]), 1.6, np.deg2rad(35.0), np.deg2rad(125.0))
 SNAPSHOT_INTRINSICS = Intrinsics(fx=400.0, fy=400.0, cx=320.0, cy=240.0, width=640, height=480)
@@ -64,16 +64,20 @@ SNAPSHOT_INTRINSICS = Intrinsics(fx=400.0, fy=400.0, cx=320.0, cy=240.0, width=6
 
 def place_objects(objects: list[ObjectModel], rng: np.random.Generator) -> list[np.ndarray]:
     """(4, 4) resting poses, base frame: one object at PICK_CENTRE turned at random, several
-    drawn in the PICK_HALF square so that their bounding circles do not overlap."""
+    drawn in the PICK_HALF square so that their bounding circles (of the resting, turned
+    object) do not overlap; ValueError if they do not fit."""
     poses, circles = [], []
     for obj in objects:
-        radius = float(np.max(np.linalg.norm(obj.mesh.vertices[:, :2], axis=1)))
+        rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ stable_orientation(obj)
+        radius = float(np.max(np.linalg.norm((obj.mesh.vertices @ rot.T)[:, :2], axis=1)))
         for _ in range(200):
             xy = PICK_CENTRE if len(objects) == 1 else PICK_CENTRE + rng.uniform(-PICK_HALF, PICK_HALF, 2)
             if all(np.linalg.norm(xy - c) > radius + r + 0.01 for c, r in circles):
                 break
+        else:
+            raise ValueError(f"{obj.name} finds no free spot in the {2 * PICK_HALF * 100:.0f} cm square beside "
+                             f"{', '.join(o.name for o in objects[:len(circles)])}")
         circles.append((xy, radius))
-        rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ stable_orientation(obj)
         poses.append(make_pose(rot, [xy[0], xy[1], resting_height(obj, rot) + 0.002]))
     return poses
 
@@ -127,15 +131,19 @@ class FrankyCell:
         self.lock = threading.Lock()
         self._view = SimpleNamespace(model=self.model, data=mujoco.MjData(self.model), objects=objects)
         self._renderer: DepthRenderer | None = None
-        self._running = True
+        self._running, self.failure = True, ""
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
 
     def _loop(self) -> None:
         tick = time.perf_counter()
         while self._running:
-            with self.lock:
-                self.server.run_once(realtime=False)
+            try:
+                with self.lock:
+                    self.server.run_once(realtime=False)
+            except Exception as exc:  # the robot stops answering; the endpoint says why
+                self.failure = f"the simulation loop stopped: {type(exc).__name__}: {exc}"
+                return
             tick += 0.001
             delay = tick - time.perf_counter()
             if delay > 0:
@@ -228,6 +236,14 @@ def serve(cell: FrankyCell, port: int, ready_file: str | None = None) -> None:
             self._send(json.dumps(value).encode(), "application/json")
 
         def do_GET(self):  # noqa: N802 (http.server's name)
+            if cell.failure:
+                return self._send(json.dumps({"error": cell.failure}).encode(), "application/json", 500)
+            try:
+                self._answer()
+            except Exception as exc:  # a reply, not a dropped connection
+                self._send(json.dumps({"error": f"{type(exc).__name__}: {exc}"}).encode(), "application/json", 500)
+
+        def _answer(self) -> None:
             if self.path == "/capture":
                 depth, K, pose = cell.capture()
                 buf = io.BytesIO()

@@ -39,9 +39,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from scenegrasp.core.grasping.grasp import Grasp
-from scenegrasp_client.franka import READY_JOINTS
+from scenegrasp_client.franka import READY_JOINTS, TCP_OFFSET
 
-TCP_OFFSET = 0.1034  # m, panda_hand (flange) to TCP
 REACH_TOLERANCE = 0.005  # m
 REACH_ANGLE_TOLERANCE = np.deg2rad(3.0)
 FLIP = np.diag([-1.0, -1.0, 1.0])  # half a turn about the approach (z)
