@@ -11,7 +11,7 @@ planner answered in (the TCP frame of docs/conventions.md: z approach, y closing
 
 ``execute_grasp`` runs the paper's sequence: open to the planned width plus OPEN_MARGIN, pre-grasp
 STANDOFF behind the grasp along the approach, approach, close, lift LIFT straight up, check the
-object is still held, then (given a ``drop_pose``) carry it there and open, and go home.
+object is still held, then (given a ``drop_pose``) carry it there (``carry_poses``) and open, and go home.
 ``execute_first_feasible`` tries the planner's ranked grasps until one can be approached (the
 paper executes the first kinematically feasible grasp), skipping those the network rates below
 MIN_QUALITY: in the benchmark, STG and SAG grasps rated under 0.5 held in 3 of 22 single-object
@@ -65,6 +65,15 @@ def pre_grasp(tcp_pose: np.ndarray, standoff: float = STANDOFF) -> np.ndarray:
     return pose
 
 
+def carry_poses(lifted: np.ndarray, drop_pose: np.ndarray) -> list[np.ndarray]:
+    """Where to carry a lifted object, in order of preference: the drop position with the hand
+    turned as it grasped (a turn in the air swings a tall object out of the fingers: the mustard
+    bottle slipped while being turned to the drop pose's orientation), then the drop pose itself."""
+    kept = lifted.copy()
+    kept[:3, 3] = drop_pose[:3, 3]
+    return [kept, drop_pose]
+
+
 def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lift: float = LIFT,
                   drop_pose: np.ndarray | None = None) -> ExecutionResult:
     """Run one grasp (anything with ``pose`` (4, 4) and ``width`` m) through ``adapter``; a held
@@ -88,7 +97,7 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
     if not adapter.holding():
         return _release(adapter, False, "slipped")
     if drop_pose is not None:
-        if not adapter.move_to(np.asarray(drop_pose, float)):
+        if not any(adapter.move_to(p) for p in carry_poses(lifted, np.asarray(drop_pose, float))):
             return _release(adapter, True, "drop")
         adapter.open_gripper(MAX_OPENING)
     adapter.move_home()
