@@ -81,15 +81,12 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
     pose = np.asarray(grasp.pose, float)
     adapter.open_gripper(min(MAX_OPENING, float(grasp.width) + OPEN_MARGIN))
     if not adapter.move_to(pre_grasp(pose, standoff)):
+        adapter.move_home()  # from wherever the failed move left the arm
         return ExecutionResult(False, "pre-grasp")
     if not adapter.move_to(pose):
-        adapter.move_home()
-        return ExecutionResult(False, "approach")
+        return _back_off(adapter, pose, standoff, "approach")
     if not adapter.close_gripper(float(grasp.width)):
-        adapter.open_gripper(MAX_OPENING)
-        adapter.move_to(pre_grasp(pose, standoff))
-        adapter.move_home()
-        return ExecutionResult(False, "close")
+        return _back_off(adapter, pose, standoff, "close")
     lifted = pose.copy()
     lifted[2, 3] += lift
     if not adapter.move_to(lifted):
@@ -102,6 +99,14 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
         adapter.open_gripper(MAX_OPENING)
     adapter.move_home()
     return ExecutionResult(True, "done")
+
+
+def _back_off(adapter: MotionAdapter, pose: np.ndarray, standoff: float, stage: str) -> ExecutionResult:
+    """Open, retreat along the approach to the pre-grasp pose (not through the object), go home."""
+    adapter.open_gripper(MAX_OPENING)
+    adapter.move_to(pre_grasp(pose, standoff))
+    adapter.move_home()
+    return ExecutionResult(False, stage)
 
 
 def _release(adapter: MotionAdapter, held: bool, stage: str) -> ExecutionResult:
