@@ -48,7 +48,7 @@ from scenegrasp_client.planner import pose_json
 TABLE_MIN, TABLE_MAX = (-0.10, -0.45), (0.85, 0.45)  # m, the table top's extent in x and y (base frame)
 FLOOR_Z = -0.75  # m
 PICK_CENTRE = np.array([0.50, 0.0])  # m, where objects are placed (base frame)
-PICK_HALF = 0.12  # m, half-side of the square objects of a clutter scene are placed in
+PICK_HALF = 0.15  # m, half-side of the square objects of a clutter scene are placed in (inside WORKSPACE)
 WORKSPACE = {"min_m": [0.30, -0.20, -0.02], "max_m": [0.70, 0.20, 0.40]}  # the planner's workspace box, base frame
 DOWN = np.diag([1.0, -1.0, -1.0])  # TCP orientation pointing straight down, fingers along base y
 DROP_POSE = make_pose(DOWN, [0.35, 0.55, 0.25])  # TCP over the floor beside the table (y > TABLE_MAX)
