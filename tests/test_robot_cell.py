@@ -42,9 +42,9 @@ def test_moves_report_arrival_and_the_hand_camera_follows_the_hand(cell_and_arm)
     assert np.allclose(arm.tcp_pose(), VIEW_POSE, atol=2e-3)
     # the camera pose the robot side computes (measured TCP x hand-eye) is where the cell renders from
     assert np.allclose(arm.tcp_pose() @ HAND_EYE, cell.camera_pose(), atol=1e-3)
-    # 1.5 m from the base is beyond the FR3's reach: the move ends elsewhere and says so
+    # 1.5 m from the base is beyond the FR3's reach: franky refuses the move, or it ends elsewhere; either way it says so
     assert not arm.move_to(make_pose(DOWN, [1.5, 0.0, 0.3]))
-    assert "from the target" in arm.last_error
+    assert arm.last_error.startswith("move to [1.5, 0.0, 0.3]: ")
     arm.move_home()  # and the arm comes back from wherever it stopped
     assert np.allclose(arm.joints(), arm.home_joints, atol=0.02)
 

@@ -18,12 +18,14 @@ controller, so a close commanded at the object's own width squeezes with no forc
 ``grasp(0.0, ..., epsilon_outer=1.0)`` returns True for it.
 
 Errors: a move the robot refuses or aborts (a reflex, a joint or Cartesian limit) raises
-franky's ControlException; the adapter recovers the robot (``recover_from_errors``) and returns
-False, keeping the reason in ``errors`` (``last_error``: the latest). A move that ends (the arm standing still) away from
-its target, by more than ARRIVED_M / ARRIVED_RAD, returns False too: pressed against the table,
-stopped by an object, or sent beyond reach (franky-sim accepts an unreachable Cartesian target
-without an error and leaves the arm wherever its controller got to). A lost connection or a
-gripper fault raises ArmError.
+franky's ControlException, one its trajectory generator cannot plan a RuntimeError ("Motion
+planner failed with error code -111", seen for a target 1.5 m away); the adapter recovers the
+robot (``recover_from_errors``) and returns False, keeping the reason in ``errors``
+(``last_error``: the latest). A move that ends (the arm standing still) away from its target, by
+more than ARRIVED_M / ARRIVED_RAD, returns False too: pressed against the table, stopped by an
+object, or sent beyond reach (franky-sim may also accept an unreachable Cartesian target without
+an error and leave the arm wherever its controller got to). A lost connection or a gripper fault
+raises ArmError.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from scenegrasp_client.franka import MAX_OPENING, READY_JOINTS
 
 HELD_MIN_WIDTH = 0.003  # m, fingers closed narrower than this hold nothing (an empty close ends near 1.6 mm)
 STILL_SPEED, STILL_TIMEOUT = 0.005, 2.0  # rad/s, s: a motion is over when every joint is this slow (or after the timeout)
+HOME_TRIES = 3
 ARRIVED_M, ARRIVED_RAD, ARRIVED_JOINT_RAD = 0.005, np.deg2rad(3.0), 0.02  # a motion arrived when the arm stands this close
 
 
@@ -122,6 +125,9 @@ class FrankyArm:
             self._recover()
         except self._faults as exc:
             raise ArmError(f"the arm stopped: {exc}") from exc
+        except RuntimeError as exc:  # franky's trajectory generator refused the target ("Motion planner failed ...")
+            error = str(exc)
+            self._recover()
         if error:
             self.errors.append(f"{what}: {error}")
         return not error
@@ -156,8 +162,14 @@ class FrankyArm:
         return self._move(self.franky.JointMotion(joints.tolist()), miss, "joint move")
 
     def move_home(self) -> None:
-        if not self.move_joints(self.home_joints):
-            raise ArmError(f"cannot move home: {self.last_error}")
+        """Joint motion to ``home_joints``; tried HOME_TRIES times (after a failed move the arm may
+        still swing, and franky's trajectory generator then fails: "error code -110")."""
+        for _ in range(HOME_TRIES):
+            if self.move_joints(self.home_joints):
+                return
+            self._wait_still()
+            self._recover()
+        raise ArmError(f"cannot move home: {self.last_error}")
 
     def _gripper(self, call, *args, **kwargs):
         try:
