@@ -143,17 +143,19 @@ def _plot(result: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4))
     for r in result["runs"]:
         label = f"{r['clients']} clients" if r["clients"] else f"{r['rate_per_s']}/s open loop"
         if r["p50_ms"] is not None:
             a.errorbar(r["plans_per_s"], r["p50_ms"], yerr=[[0], [r["p99_ms"] - r["p50_ms"]]], fmt="o", capsize=3, label=label)
         t = [s[0] for s in r["samples"]]
-        b.plot(t, [s[1] for s in r["samples"]], label=f"{label}: queue")
+        b.plot(t, [s[1] for s in r["samples"]], label=label)
+        c.plot(t, [s[2] for s in r["samples"]], label=label)
     a.set(xlabel="plans answered 200 per second", ylabel="request time p50 (bar to p99), ms", title=f"{result['method']}: latency against throughput")
-    a.legend(fontsize=7)
     b.set(xlabel="s into the run", ylabel="queue depth (admitted plans)", title="the server's queue")
-    b.legend(fontsize=7)
+    c.set(xlabel="s into the run", ylabel="MB", title="the server's resident memory (RSS)")
+    for ax in (a, b, c):
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
