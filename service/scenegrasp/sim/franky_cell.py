@@ -118,7 +118,7 @@ class FrankyCell:
         from franky_sim.mujoco_simulator import MujocoSimulator
 
         if camera not in CAMERAS:
-            raise ValueError(f"camera {camera!r}: use fixed or wrist")
+            raise ValueError(f"camera {camera!r}: use {' or '.join(CAMERAS)}")
         self.objects, self.camera = objects, camera
         self.rng = np.random.default_rng(seed)
         self.sim = MujocoSimulator()
