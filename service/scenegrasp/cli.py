@@ -56,6 +56,9 @@ def cmd_scene(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    methods = args.method.split(",")
+    if not set(methods) <= {"baseline", "stg", "sag"} or (len(methods) > 1 and args.protocol != "load"):
+        raise ValueError(f"bench --method {args.method}: choose from baseline, stg, sag (load: several, comma-separated)")
     if args.protocol == "cell":
         from scenegrasp.bench.cell import run_cell
         from scenegrasp.sim.objects import object_names
@@ -94,7 +97,8 @@ def cmd_bench(args) -> int:
         if not args.out:
             raise ValueError("bench load needs --out")
         clients = [int(c) for c in (args.clients or "1,2,4,8,16").split(",")]
-        print(json.dumps(run_load(clients, args.duration, args.method, Path(args.out), args.rate, args.url, args.max_queue), indent=1))
+        print(json.dumps(run_load(clients, args.duration, methods, Path(args.out), args.rate, args.url, args.max_queue,
+                                  tuple(args.frames.split(","))), indent=1))
         return 0
     if args.protocol == "latency":
         from scenegrasp.bench.latency import run_latency
@@ -321,7 +325,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clients", help="load: closed-loop client counts, comma-separated (default 1,2,4,8,16)")
     p.add_argument("--duration", type=float, default=20.0, help="load: seconds per run")
     p.add_argument("--rate", type=float, default=0.0, help="load: also an open-loop run at this many requests per second")
-    p.add_argument("--method", default="stg", choices=["baseline", "stg", "sag"], help="load: the method asked for")
+    p.add_argument("--method", default="stg", help="load, cell: the method asked for, baseline, stg or sag (load: several, comma-separated, "
+                   "taken in turn)")
+    p.add_argument("--frames", default="single", help="load: the frames sent in turn, comma-separated: single (one object), "
+                   "clutter (6 objects)")
     p.add_argument("--max-queue", type=int, default=None, help="load: --max-queue of the server started here")
     p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top")
     p.add_argument("--objects", help="object SPEC")

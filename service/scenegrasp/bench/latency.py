@@ -14,16 +14,19 @@ import time
 
 import numpy as np
 
+SCENES = {"single": "single (006_mustard_bottle)", "clutter": "clutter (6 dev-clutter objects)"}
 
-def _frames() -> dict:
+
+def scene_frames() -> dict:
+    """{"single" | "clutter": Frame}: the benchmark's two frames (Kinect at 45 deg, seed 0)."""
     from scenegrasp.core.camera import KINECT
     from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
     from scenegrasp.sim.objects import load_objects
     from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
 
     out = {}
-    for name, world in (("single (006_mustard_bottle)", single_object_scene(load_objects("ycb:006_mustard_bottle")[0], 0)),
-                        ("clutter (6 dev-clutter objects)", clutter_scene(load_objects("dev-clutter"), 0, "box"))):
+    for name, world in (("single", single_object_scene(load_objects("ycb:006_mustard_bottle")[0], 0)),
+                        ("clutter", clutter_scene(load_objects("dev-clutter"), 0, "box"))):
         with DepthRenderer(world) as renderer:
             out[name] = capture(world, renderer, real_camera_pose(45), KINECT, np.random.default_rng(0))
     return out
@@ -43,7 +46,8 @@ def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", 
             url = stack.enter_context(loopback_server())["url"]
         client = PlannerClient(url, timeout_s=120)
         results = {}
-        for scene, frame in _frames().items():
+        for key, frame in scene_frames().items():
+            scene = SCENES[key]
             told = {"sim cell": (frame.camera_pose, SIM_CELL.to_dict()), "base frame, no cell": (invert(SIM_BASE) @ frame.camera_pose, None)}
             for cell_name, (camera_pose, cell) in told.items():
                 for method in methods:

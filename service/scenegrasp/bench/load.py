@@ -1,18 +1,23 @@
 """`scenegrasp bench load`: the service under load, as clients see it (perf_analyzer style).
 
-Closed loop: N clients (each of ``clients``) send the same one-object frame back to back for
-``duration_s``, each waiting out a 429's Retry-After before its next request, as a well-behaved
-client does (load generators and server share this machine's two cores: clients that resend a
-2.4 MB upload at once after every refusal take the cores from the planner). Open loop (``rate``): requests arrive as a Poisson process at ``rate`` per second
-whatever the answers, each on its own thread. Per run: throughput (answered 200 per second),
-p50 / p90 / p99 of the 200s' request time, the count of each status, and the server's queue
-depth and RSS sampled every SAMPLE_S. Writes OUT/results.json and OUT/load.png (latency
-against throughput, one point per run; queue and RSS over time).
+The workload is every (method, scene) pair of ``methods`` x ``scenes`` ("single": the mustard
+bottle alone, "clutter": 6 dev-clutter objects; both the latency benchmark's Kinect frames at
+45 deg), taken in turn: request k of client i is workload (i + k) mod their count. Closed loop:
+N clients (each of ``clients``) send back to back for ``duration_s``, each waiting out a 429's
+Retry-After before its next request, as a well-behaved client does (load generators and server
+share this machine's two cores: clients that resend a 2.4 MB upload at once after every refusal
+take the cores from the planner). Open loop (``rate``): requests arrive as a Poisson process at
+``rate`` per second whatever the answers, each on its own thread. Per run: throughput (answered
+200 per second), p50 / p90 / p99 of the 200s' request time (overall and per workload), the count
+of each status, and the server's queue depth and RSS sampled every SAMPLE_S. Writes
+OUT/results.json and OUT/load.png (latency against throughput, one point per run; queue and RSS
+over time).
 """
 
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import threading
 import time
@@ -26,18 +31,8 @@ SAMPLE_S = 0.5
 OPEN_LOOP_THREADS = 64
 
 
-def _frame():
-    from scenegrasp.core.camera import KINECT
-    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
-    from scenegrasp.sim.objects import load_objects
-    from scenegrasp.sim.scenes import capture, single_object_scene
-
-    world = single_object_scene(load_objects("ycb:006_mustard_bottle")[0], 0)
-    with DepthRenderer(world) as renderer:
-        return capture(world, renderer, real_camera_pose(45), KINECT, np.random.default_rng(0))
-
-
 def _request(frame, method: str) -> tuple[bytes, str]:
+    """(the depth image as .npy bytes, the request JSON) of one plan of ``frame`` by ``method``."""
     from scenegrasp.core.geometry import quat_xyzw
 
     buf = io.BytesIO()
@@ -65,71 +60,87 @@ def _sampler(url: str, pid: int | None, samples: list, stop: threading.Event) ->
         stop.wait(SAMPLE_S)
 
 
-def _run(url: str, pid: int | None, depth: bytes, body: str, duration_s: float, clients: int = 0, rate: float = 0.0) -> dict:
+def _percentiles(seconds: list[float]) -> dict:
+    return {f"p{q}_ms": round(1000 * float(np.percentile(seconds, q)), 1) if seconds else None for q in (50, 90, 99)}
+
+
+def _run(url: str, pid: int | None, workloads: dict[str, tuple[bytes, str]], duration_s: float, clients: int = 0, rate: float = 0.0) -> dict:
+    """One run: closed loop with ``clients`` or open loop at ``rate``; ``workloads``: {name: (depth, body)}."""
     import requests
 
-    def call() -> tuple[int, float, float]:
-        """(status, seconds, Retry-After seconds or 0)."""
+    names = list(workloads)
+    turn = itertools.count()
+
+    def call(name: str) -> tuple[int, float, float, str]:
+        """(status, seconds, Retry-After seconds or 0, workload)."""
+        depth, body = workloads[name]
         t = time.perf_counter()
         try:
             r = requests.post(f"{url}/v2/plan", files={"depth": ("d.npy", depth)}, data={"request": body}, timeout=30)
             status, retry = r.status_code, float(r.headers.get("retry-after", 0))
         except requests.RequestException:
             status, retry = 0, 0.0  # no answer at all
-        return status, time.perf_counter() - t, retry
+        return status, time.perf_counter() - t, retry, name
 
     results, samples, stop = [], [], threading.Event()
     sampler = threading.Thread(target=_sampler, args=(url, pid, samples, stop), daemon=True)
     sampler.start()
     end = time.perf_counter() + duration_s
     if clients:
-        def loop() -> None:
-            while time.perf_counter() < end:
-                results.append(call())
+        def loop(i: int) -> None:
+            for k in itertools.count():
+                if time.perf_counter() >= end:
+                    return
+                results.append(call(names[(i + k) % len(names)]))
                 time.sleep(min(results[-1][2], max(0.0, end - time.perf_counter())))
 
         with ThreadPoolExecutor(clients) as pool:
-            list(pool.map(lambda _: loop(), range(clients)))
+            list(pool.map(loop, range(clients)))
     else:
         rng, futures = np.random.default_rng(0), []
         with ThreadPoolExecutor(OPEN_LOOP_THREADS) as pool:
             while time.perf_counter() < end:
-                futures.append(pool.submit(call))
+                futures.append(pool.submit(call, names[next(turn) % len(names)]))
                 time.sleep(rng.exponential(1.0 / rate))
             results = [f.result() for f in futures]
     time.sleep(1.0)  # let the gauge settle after the last answers
     stop.set()
     sampler.join()
-    ok = [s for code, s, _ in results if code == 200]
-    wall = duration_s
-    return {"clients": clients, "rate_per_s": rate, "requests": len(results), "statuses": dict(Counter(str(c) for c, _, _ in results)),
-            "plans_per_s": round(len(ok) / wall, 2),
-            **{f"p{q}_ms": round(1000 * float(np.percentile(ok, q)), 1) if ok else None for q in (50, 90, 99)},
+    ok = [s for code, s, _, _ in results if code == 200]
+    by_workload = {name: {"statuses": dict(Counter(str(c) for c, _, _, n in results if n == name)),
+                          **_percentiles([s for c, s, _, n in results if n == name and c == 200])} for name in names}
+    return {"clients": clients, "rate_per_s": rate, "requests": len(results), "statuses": dict(Counter(str(c) for c, _, _, _ in results)),
+            "plans_per_s": round(len(ok) / duration_s, 2), **_percentiles(ok), "by_workload": by_workload,
             "queue_depth_max": max((d for _, d, _ in samples), default=None), "queue_depth_end": samples[-1][1] if samples else None,
             "rss_mb": [r for _, _, r in samples], "samples": samples}
 
 
-def run_load(clients: list[int], duration_s: float, method: str, out: Path, rate: float = 0.0, url: str | None = None,
-             max_queue: int | None = None) -> dict:
+def run_load(clients: list[int], duration_s: float, methods: list[str], out: Path, rate: float = 0.0, url: str | None = None,
+             max_queue: int | None = None, scenes: tuple[str, ...] = ("single",)) -> dict:
     """Every closed-loop client count, then the open-loop rate (if any), against ``url`` or a
-    server started here (``max_queue``: its --max-queue)."""
+    server started here (``max_queue``: its --max-queue), with the workloads ``methods`` x ``scenes``."""
     import contextlib
 
     from tqdm import tqdm
 
     from scenegrasp.api.server import loopback_server
+    from scenegrasp.bench.latency import scene_frames
 
-    frame = _frame()
-    depth, body = _request(frame, method)
+    unknown = sorted(set(scenes) - {"single", "clutter"})
+    if unknown or not scenes:
+        raise ValueError(f"bench load --frames: {unknown or 'none given'}; choose from single, clutter")
+    frames = scene_frames()
+    workloads = {f"{m}/{s}": _request(frames[s], m) for m in methods for s in scenes}
+    method = ",".join(methods)
     with contextlib.ExitStack() as stack:
         pid = None
         if url is None:
             server = stack.enter_context(loopback_server(**({"max_queue": max_queue} if max_queue else {})))
             url, pid = server["url"], server["proc"].pid
-        runs = [_run(url, pid, depth, body, duration_s, clients=n) for n in tqdm(clients, desc=f"load/{method}", unit="run")]
+        runs = [_run(url, pid, workloads, duration_s, clients=n) for n in tqdm(clients, desc=f"load/{method}", unit="run")]
         if rate:
-            runs.append(_run(url, pid, depth, body, duration_s, rate=rate))
-    result = {"method": method, "duration_s": duration_s, "url": url, "runs": runs}
+            runs.append(_run(url, pid, workloads, duration_s, rate=rate))
+    result = {"method": method, "scenes": list(scenes), "duration_s": duration_s, "url": url, "runs": runs}
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(result, indent=1))
     _plot(result, out / "load.png")
