@@ -2,7 +2,10 @@
 do not match the data, unknown enum numbers, NaN and infinite numbers, degenerate poses and
 cells) is answered OK or with a clear refusal naming the field, never an internal error; bytes
 that are no PlanRequest at all are refused by gRPC itself; the server is serving afterwards.
+CI runs 400 requests; `scripts/fuzz.sh` sets SCENEGRASP_FUZZ_GRPC_CASES for the full run.
 """
+
+import os
 
 import grpc
 import numpy as np
@@ -17,6 +20,7 @@ from scenegrasp_client._proto import planner_pb2_grpc
 ANSWERS = {grpc.StatusCode.OK, grpc.StatusCode.INVALID_ARGUMENT, grpc.StatusCode.RESOURCE_EXHAUSTED,
            grpc.StatusCode.DEADLINE_EXCEEDED}
 numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-2.0, 2.0), st.sampled_from([0.0, 1.0, -1.0]))
+CASES = int(os.environ.get("SCENEGRASP_FUZZ_GRPC_CASES", "400"))
 enums = st.integers(-3, 12)  # proto3 enums are open: numbers the server has no name for arrive too
 
 
@@ -70,7 +74,7 @@ def _bad_request_field(exc: grpc.RpcError) -> str:
     return ""
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=CASES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(request=requests)
 def test_every_plan_request_is_answered_or_refused_by_name(stub, request):
     planner = stub[0]

@@ -410,20 +410,27 @@ def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
     assert dropped >= 2 and after["scenegrasp_queue_depth"] == 0, after
 
 
-def test_grpc_full_queue_is_resource_exhausted(small_server, frame):
-    from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
+def test_the_client_surfaces_a_full_queue_with_its_retry_time(small_server, frame):
+    """Six SAG plans at once through the robot client against a queue of two, over gRPC and HTTP:
+    the refused ones raise PlannerError RESOURCE_EXHAUSTED / 429 carrying the server's wait
+    (google.rpc.RetryInfo, Retry-After)."""
+    from scenegrasp_client import PlannerClient, PlannerError
 
-    def call(_):
-        with grpc.insecure_channel(small_server["grpc"]) as channel:
+    for url, refused in ((f"grpc://{small_server['grpc']}", "RESOURCE_EXHAUSTED"), (small_server["url"], "429")):
+        def call(_):
+            client = PlannerClient(url)
             try:
-                planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame, method=planner_pb2.METHOD_SAG), timeout=60)
-                return "OK"
-            except grpc.RpcError as exc:
-                return exc.code().name
+                client.plan(frame.depth, frame.K, frame.camera_pose, method="sag")
+                return "OK", None
+            except PlannerError as exc:
+                return exc.status, exc.retry_after_s
+            finally:
+                client.close()
 
-    with ThreadPoolExecutor(6) as pool:
-        codes = list(pool.map(call, range(6)))
-    assert set(codes) == {"OK", "RESOURCE_EXHAUSTED"}, codes
+        with ThreadPoolExecutor(6) as pool:
+            results = list(pool.map(call, range(6)))
+        assert {status for status, _ in results} == {"OK", refused}, results
+        assert all(wait is not None and wait >= 1 for status, wait in results if status == refused), results
 
 
 def test_sigterm_drains_the_admitted_plans_and_exits_cleanly(frame, tmp_path):

@@ -46,9 +46,13 @@ class PlanAnswer:
 
 
 class PlannerError(RuntimeError):
-    def __init__(self, status: str, field: str, message: str):
+    """A refused or failed plan: ``status`` (the HTTP status or the gRPC code's name), ``field``
+    (the request field a caller error names, else ""), ``retry_after_s`` (overload: the server's
+    Retry-After or google.rpc.RetryInfo, s; else None)."""
+
+    def __init__(self, status: str, field: str, message: str, retry_after_s: float | None = None):
         super().__init__(f"{status}: {field + ': ' if field else ''}{message}")
-        self.status, self.field, self.message = status, field, message
+        self.status, self.field, self.message, self.retry_after_s = status, field, message, retry_after_s
 
 
 def pose_json(matrix: np.ndarray) -> dict:
@@ -95,19 +99,25 @@ def _cell_message(cell: dict):
     return out
 
 
-def _bad_field(exc) -> tuple[str, str]:
-    """(field, description) of a gRPC error's google.rpc.BadRequest details, or ("", "")."""
+def _grpc_error(exc) -> PlannerError:
+    """A gRPC error as a PlannerError, with the field of its google.rpc.BadRequest details and
+    the wait of its google.rpc.RetryInfo."""
     from google.rpc import error_details_pb2
     from grpc_status import rpc_status
 
+    field, message, retry_after_s = "", exc.details(), None
     status = rpc_status.from_call(exc)
     for detail in status.details if status else []:
         if detail.Is(error_details_pb2.BadRequest.DESCRIPTOR):
             bad = error_details_pb2.BadRequest()
             detail.Unpack(bad)
             if bad.field_violations:
-                return bad.field_violations[0].field, bad.field_violations[0].description
-    return "", ""
+                field, message = bad.field_violations[0].field, bad.field_violations[0].description or message
+        elif detail.Is(error_details_pb2.RetryInfo.DESCRIPTOR):
+            retry = error_details_pb2.RetryInfo()
+            detail.Unpack(retry)
+            retry_after_s = retry.retry_delay.ToTimedelta().total_seconds()
+    return PlannerError(exc.code().name, field, message, retry_after_s)
 
 
 def _xyz(v) -> list[float]:
@@ -174,7 +184,9 @@ class PlannerClient:
                 err = r.json()["error"]
             except Exception:
                 err = {"field": "", "message": r.text[:200]}
-            raise PlannerError(str(r.status_code), err.get("field", ""), err.get("message", ""))
+            retry_after = r.headers.get("retry-after")
+            raise PlannerError(str(r.status_code), err.get("field", ""), err.get("message", ""),
+                               float(retry_after) if retry_after and retry_after.isdigit() else None)
         a = r.json()
         return PlanAnswer(_grasps(a["grasps"]), a["objects"], a["timings_ms"], a["model"], a.get("request_id", ""),
                           a.get("diagnostics", {}),  # a server older than the field sends none
@@ -197,8 +209,7 @@ class PlannerClient:
         try:
             a = self._stub.Plan(request, timeout=self.timeout_s, metadata=self._metadata)
         except grpc.RpcError as exc:
-            field, message = _bad_field(exc)
-            raise PlannerError(exc.code().name, field, message or exc.details()) from None
+            raise _grpc_error(exc) from None
         grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width_m, g.quality, g.object_id, g.view.name, g.score)
                   for g in a.grasps]
         objects = [{"id": o.id, "point_count": o.point_count, "centroid_m": _xyz(o.centroid_m), "bounds_min_m": _xyz(o.bounds_min_m),

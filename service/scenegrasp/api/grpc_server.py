@@ -3,7 +3,8 @@
 Thin: it turns the protobuf request into the same validated request model as HTTP, queues it on
 the service's worker and waits at most until the call's deadline. Status codes come from
 api/errors.py: INVALID_ARGUMENT with a message that names the field (and the field as
-``google.rpc.BadRequest`` details), UNAVAILABLE while the
+``google.rpc.BadRequest`` details), RESOURCE_EXHAUSTED when the queue is full (with
+``google.rpc.RetryInfo``: when to try again), UNAVAILABLE while the
 models load or when a method's model is not installed, DEADLINE_EXCEEDED past the deadline,
 INTERNAL (logged) for a failure of ours.
 """
@@ -17,7 +18,7 @@ from concurrent import futures
 
 import grpc
 import numpy as np
-from google.protobuf import any_pb2
+from google.protobuf import any_pb2, duration_pb2
 from google.rpc import error_details_pb2, status_pb2
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
@@ -39,6 +40,13 @@ NETWORKS = {planner_pb2.GRASP_NETWORK_UNSPECIFIED: "all", planner_pb2.GRASP_NETW
             planner_pb2.GRASP_NETWORK_TOP: "top"}
 ROBOTS = {planner_pb2.ROBOT_UNSPECIFIED: "panda", planner_pb2.ROBOT_PANDA: "panda", planner_pb2.ROBOT_FR3: "fr3"}
 VIEW_KINDS = {"input": planner_pb2.VIEW_KIND_INPUT, "top": planner_pb2.VIEW_KIND_TOP, "side": planner_pb2.VIEW_KIND_SIDE}
+
+
+def _packed(detail) -> any_pb2.Any:
+    """A google.rpc detail message packed for Status.details."""
+    packed = any_pb2.Any()
+    packed.Pack(detail)
+    return packed
 
 
 def _enum(table: dict, value: int, field: str):
@@ -151,11 +159,14 @@ class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
             invalid = bool(field) and outcome.label == "invalid"
             code = getattr(grpc.StatusCode, outcome.grpc_code)
             message = f"{field}: {outcome.message}" if invalid else outcome.message
-            if invalid:  # the field also as google.rpc.BadRequest details, for clients that read them
+            details = []  # for clients that read them: the field as google.rpc.BadRequest, overload's wait as RetryInfo
+            if invalid:
                 violation = error_details_pb2.BadRequest.FieldViolation(field=field, description=outcome.message)
-                details = any_pb2.Any()
-                details.Pack(error_details_pb2.BadRequest(field_violations=[violation]))
-                context.abort_with_status(rpc_status.to_status(status_pb2.Status(code=code.value[0], message=message, details=[details])))
+                details.append(_packed(error_details_pb2.BadRequest(field_violations=[violation])))
+            if outcome.retry_after_s is not None:
+                details.append(_packed(error_details_pb2.RetryInfo(retry_delay=duration_pb2.Duration(seconds=outcome.retry_after_s))))
+            if details:
+                context.abort_with_status(rpc_status.to_status(status_pb2.Status(code=code.value[0], message=message, details=details)))
             context.abort(code, message)
         self.service.observe("grpc", method, "ok", time.perf_counter() - t0)
         return _response(answer)

@@ -54,6 +54,7 @@ def resolve_device(device: str) -> str:
 
 
 DEFAULT_MAX_QUEUE = 8  # plans waiting or running: 2-3 s of work for one-object plans on two cores
+QUEUE_METRIC = "scenegrasp_queue_depth"  # the gauge of those plans (bench load samples it, an autoscaler reads it)
 
 
 class PlannerService:
@@ -79,7 +80,7 @@ class PlannerService:
                                  buckets=(0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1, 2, 5, 10, 30), registry=self.registry)
         self.stage = Histogram("scenegrasp_stage_seconds", "Pipeline stage latency", ["stage"],
                                buckets=(0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5, 1, 5), registry=self.registry)
-        self.queue = Gauge("scenegrasp_queue_depth", "Plans waiting for or running on the worker", registry=self.registry)
+        self.queue = Gauge(QUEUE_METRIC, "Plans waiting for or running on the worker", registry=self.registry)
         self.not_run = Counter("scenegrasp_plans_not_run_total", "Admitted plans never run", ["reason"], registry=self.registry)
         if load:
             self._worker.submit(self._load, pipeline_kwargs)

@@ -48,10 +48,12 @@ def _sampler(url: str, pid: int | None, samples: list, stop: threading.Event) ->
     """Queue depth (from /metrics) and RSS (MB, from /proc) every SAMPLE_S until ``stop``."""
     import requests
 
+    from scenegrasp.api.service import QUEUE_METRIC
+
     t0 = time.perf_counter()
     while not stop.is_set():
         depth = next((float(line.split()[-1]) for line in requests.get(f"{url}/metrics", timeout=5).text.splitlines()
-                      if line.startswith("scenegrasp_queue_depth ")), float("nan"))
+                      if line.startswith(f"{QUEUE_METRIC} ")), float("nan"))
         rss = float("nan")
         if pid is not None:
             with open(f"/proc/{pid}/status") as status:
