@@ -59,7 +59,7 @@ def test_mc_dropout_samples_differ_while_their_mean_is_stable():
     torch.manual_seed(0)
     net = network.CompletionNet(width=0.5, fc=64)
     x = (torch.rand(1, 1, GRID, GRID, GRID) > 0.9).float()
-    a, b = net.mc_samples(x, 16), net.mc_samples(x, 16)
+    a, b = net.mc_samples(x, 16)[0], net.mc_samples(x, 16)[0]
     assert a.shape == (16, GRID, GRID, GRID)
     spread = (a[0] - a[1]).abs().mean()
     assert spread > 1e-4  # dropout is active: samples differ
@@ -67,6 +67,19 @@ def test_mc_dropout_samples_differ_while_their_mean_is_stable():
     assert not net.training and all(not m.training for m in net.modules())  # left in eval mode
     det1, det2 = net(x), net(x)
     assert torch.equal(det1, det2)  # eval mode itself is deterministic
+
+
+def test_a_batch_of_grids_gives_each_grid_its_own_samples():
+    """mc_samples over B grids at once: sample t of grid b is what grid b alone gives (no dropout,
+    so every pass is the same and the batch layout alone decides)."""
+    torch.manual_seed(0)
+    net = network.CompletionNet(width=0.5, fc=64, dropout=0.0)
+    grids = (torch.rand(3, 1, GRID, GRID, GRID) > 0.9).float()
+    batch = net.mc_samples(grids, 4)
+    assert batch.shape == (3, 4, GRID, GRID, GRID) and batch.dtype == torch.float32
+    for b in range(3):
+        alone = net.mc_samples(grids[b:b + 1], 1)[0, 0]
+        assert torch.allclose(batch[b], alone.expand(4, -1, -1, -1), atol=1e-5)
 
 
 def test_occupancy_mesh_is_a_closed_surface_in_the_world():

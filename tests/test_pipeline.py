@@ -138,6 +138,24 @@ def test_rank_drops_colliding_and_unreachable_grasps(reach):
     assert [g.quality for g in rank([good, far], None, None, 1)] == [far.quality]  # nothing checked: best quality first
 
 
+def test_checking_best_first_in_batches_keeps_the_answer_of_checking_all(reach, monkeypatch):
+    """rank stops checking once max_grasps passed; on a grid of grasps over and around a box (some
+    colliding, some out of reach) its answer is the full check's, grasp for grasp."""
+    from scenegrasp.core.grasping import ranking
+
+    scene = SceneGeometry([_box()])
+    rng = np.random.default_rng(0)
+    grasps = [Grasp(top_down_pose(np.array([x, y, 0.035]), np.array([np.cos(a), np.sin(a)])), 0.06, float(q))
+              for x, y, a, q in zip(rng.uniform(-0.05, 0.05, 60), rng.uniform(-0.05, 1.2, 60), rng.uniform(0, np.pi, 60), rng.random(60))]
+    batched = {k: rank(grasps, scene, reach, max_grasps=k) for k in (1, 3, 60)}
+    monkeypatch.setattr(ranking, "CHECK_BATCH", 1000)  # one batch: every grasp checked
+    dropped = {}
+    assert 3 < len(rank(grasps, scene, reach, max_grasps=60, dropped=dropped)) < 60 and dropped["collision"] and dropped["reach"]
+    for k, answer in batched.items():
+        full = rank(grasps, scene, reach, max_grasps=k)
+        assert [(g.quality, g.pose.tobytes()) for g in answer] == [(g.quality, g.pose.tobytes()) for g in full], k
+
+
 def _npy(a) -> bytes:
     buf = io.BytesIO()
     np.save(buf, a)

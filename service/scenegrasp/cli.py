@@ -139,7 +139,7 @@ def cmd_bench(args) -> int:
                              f"{trial.orientation:g}: {'success' if trial.success else trial.reason}")
 
     for name in args.planner.split(","):
-        planner = make_planner(name, objects, args.seed)
+        planner = make_planner(name, objects, args.seed, precision=args.precision, mc_samples=args.mc_samples)
         if kind == "single":
             trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view, args.world_frame, args.camera)
         else:
@@ -147,7 +147,7 @@ def cmd_bench(args) -> int:
                                          args.world_frame, args.camera)
         all_trials = [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
     meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
-            "world_frame": args.world_frame, "camera": args.camera}
+            "world_frame": args.world_frame, "camera": args.camera, "precision": args.precision, "mc_samples": args.mc_samples}
     if kind == "single":
         result = report.write_single(out, all_trials, meta)
     else:
@@ -233,7 +233,7 @@ def cmd_serve(args) -> int:
 
     limits = {"max_queue": args.max_queue} if args.max_queue else {}  # else the service's DEFAULT_MAX_QUEUE
     serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None, args.keep_debug,
-          token_file=args.token_file, tls_cert=args.tls_cert, tls_key=args.tls_key, **limits)
+          token_file=args.token_file, tls_cert=args.tls_cert, tls_key=args.tls_key, precision=args.precision, **limits)
     return 0
 
 
@@ -344,6 +344,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default=None, choices=["kinect", "d435", "d435-hd", *CAMERA_MODES],
                    help="the real camera's model: Kinect 360 (640x480, the default), RealSense D435 at 848x480 or 1280x720; "
                         "cell: fixed in the cell (Kinect, the default) or on the hand (D435)")
+    p.add_argument("--precision", default="auto", help="single, clutter: the pipeline's number format (auto, fp32, bf16)")
+    p.add_argument("--mc-samples", type=int, default=None, help="single, clutter: Monte-Carlo dropout samples of the completion "
+                   "(default: the pipeline's)")
     p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
     p.add_argument("--clutter", type=int, default=0, help="cell: objects per scene drawn from --objects (0: one object per trial)")
     p.add_argument("--dynamics", type=float, default=0.5, help="cell: the arm's relative dynamics factor")
@@ -368,6 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grpc-port", type=int, default=50051)
     p.add_argument("--host", default="0.0.0.0")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--precision", default="auto",
+                   help="the networks' number format: auto (bf16 where the GPU or CPU computes it natively, else fp32), fp32 or bf16")
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")
     p.add_argument("--max-queue", type=int, default=None,

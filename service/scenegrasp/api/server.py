@@ -28,6 +28,7 @@ from scenegrasp.api.grpc_server import SERVICE_NAME, start_grpc
 from scenegrasp.api.http import create_app
 from scenegrasp.api.service import DEFAULT_MAX_QUEUE, JsonFormatter, PlannerService
 from scenegrasp.core.cell import Cell
+from scenegrasp.core.precision import resolve_precision
 
 GRACE_S = 30.0  # s, how long a stopping server lets admitted plans finish
 
@@ -42,9 +43,9 @@ def configure_logging() -> None:
 
 def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0",
           cell: Cell | None = None, keep_debug: int = 0, max_queue: int = DEFAULT_MAX_QUEUE, token_file: str | None = None,
-          tls_cert: str | None = None, tls_key: str | None = None) -> None:
+          tls_cert: str | None = None, tls_key: str | None = None, precision: str = "auto") -> None:
     """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default:
-    ``Cell()``); the last ``keep_debug`` debug answers are kept for /viewer; with ``token_file``
+    ``Cell()``); ``precision``: the networks' number format (core/precision.py); the last ``keep_debug`` debug answers are kept for /viewer; with ``token_file``
     every route but the liveness and health checks wants its token as a bearer token; with
     ``tls_cert`` and ``tls_key`` (PEM files) gRPC is served over TLS."""
     from grpc_health.v1 import health_pb2
@@ -57,7 +58,8 @@ def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", h
     tls = (Path(tls_cert).read_bytes(), Path(tls_key).read_bytes()) if tls_cert and tls_key else None
     if bool(tls_cert) != bool(tls_key):
         raise ValueError("--tls-cert and --tls-key go together")
-    service = PlannerService(device, keep_debug=keep_debug, max_queue=max_queue, cell=cell)
+    resolve_precision(precision, "cpu")  # a bad --precision is refused before anything starts
+    service = PlannerService(device, keep_debug=keep_debug, max_queue=max_queue, cell=cell, precision=precision)
     grpc_server, health_servicer = start_grpc(service, grpc_port, "[::]" if host in ("0.0.0.0", "::") else host, token, tls)
 
     def mark_serving() -> None:

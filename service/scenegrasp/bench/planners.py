@@ -98,26 +98,28 @@ class PipelinePlanner:
     FC-GQ-CNN on the real image, ``stg`` and ``sag`` the scene-completion planners; every method
     drops grasps the Panda cannot reach (the paper executes the first kinematically feasible grasp)."""
 
-    def __init__(self, name: str, method: str, sag_network: str = "all", seed: int = 0):
+    def __init__(self, name: str, method: str, sag_network: str = "all", seed: int = 0, **pipeline_options):
         from scenegrasp.core.pipeline import GraspPipeline
 
         self.name, self.method, self.sag_network, self.seed = name, method, sag_network, seed
-        self.pipeline = GraspPipeline("cpu")
+        self.pipeline = GraspPipeline("cpu", **pipeline_options)
 
     def plan(self, frame: Frame) -> list[Grasp]:
         return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_network=self.sag_network,
                                   cell=frame.cell or SIM_CELL).grasps
 
 
-def make_planner(name: str, objects: list[ObjectModel], seed: int = 0) -> Planner:
+def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options) -> Planner:
+    """The benchmark planner ``name``; ``pipeline_options`` go to the pipeline's planners
+    (GraspPipeline: precision, mc_samples)."""
     if name == "oracle":
         return OraclePlanner(objects, seed)
     if name == "naive":
         return NaivePlanner()
     if name == "fcgqcnn":
-        return PipelinePlanner(name, "baseline", seed=seed)
+        return PipelinePlanner(name, "baseline", seed=seed, **pipeline_options)
     if name == "stg":
-        return PipelinePlanner(name, "stg", seed=seed)
+        return PipelinePlanner(name, "stg", seed=seed, **pipeline_options)
     if name in ("sag", "sag-top"):
-        return PipelinePlanner(name, "sag", "all" if name == "sag" else "top", seed=seed)
+        return PipelinePlanner(name, "sag", "all" if name == "sag" else "top", seed=seed, **pipeline_options)
     raise ValueError(f"unknown planner {name!r}: use oracle, naive, fcgqcnn, stg, sag (grasp network 'all') or sag-top")

@@ -136,10 +136,10 @@ def run_completion_speed(model: str, spec: str, repeats: int, samples: int = 10)
     for obj in load_objects(spec):
         view = random_view(obj, rng)
         points_world = view.points_cam @ view.camera_pose[:3, :3].T + view.camera_pose[:3, 3]
-        completer.complete(points_world, view.camera_pose)  # warm-up
+        completer.complete([points_world], view.camera_pose)  # warm-up
         for _ in range(repeats):
             t = time.perf_counter()
-            result = completer.complete(points_world, view.camera_pose)
+            result = completer.complete([points_world], view.camera_pose)[0]
             totals.append(1000 * (time.perf_counter() - t))
             for key, ms in result.timings_ms.items():
                 parts.setdefault(key, []).append(ms)

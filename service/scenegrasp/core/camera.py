@@ -72,12 +72,16 @@ def pixel_rays(pose: np.ndarray, intr: Intrinsics) -> np.ndarray:
 
 def raycast_depth(raycaster, pose: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     """Depth (H, W) float32 m (0 = nothing) and geometry ids (H, W) int64 (-1 = nothing) seen
-    through ``intr`` from ``pose`` in an open3d ``t.geometry.RaycastingScene``."""
+    through ``intr`` from ``pose`` (4, 4) in an open3d ``t.geometry.RaycastingScene``; for poses
+    (V, 4, 4), (V, H, W) each, from one call (one pass of open3d's threads over every view)."""
     import open3d as o3d
 
-    ans = raycaster.cast_rays(o3d.core.Tensor(pixel_rays(pose, intr)))
-    t = ans["t_hit"].numpy().reshape(intr.height, intr.width)
-    ids = ans["geometry_ids"].numpy().astype(np.int64).reshape(intr.height, intr.width)
+    poses = np.asarray(pose, float)
+    rays = np.concatenate([pixel_rays(p, intr) for p in poses.reshape(-1, 4, 4)])
+    ans = raycaster.cast_rays(o3d.core.Tensor(rays))
+    shape = poses.shape[:-2] + (intr.height, intr.width)
+    t = ans["t_hit"].numpy().reshape(shape)
+    ids = ans["geometry_ids"].numpy().astype(np.int64).reshape(shape)
     hit = np.isfinite(t)
     return np.where(hit, t, 0.0).astype(np.float32), np.where(hit, ids, -1)
 

@@ -33,6 +33,7 @@ from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, rank
 from scenegrasp.core.perception import Located, locate, segment, touching_groups
+from scenegrasp.core.precision import resolve_precision
 from scenegrasp.core.views import render_views
 
 METHODS = ("baseline", "stg", "sag")
@@ -115,30 +116,34 @@ class StageClock:
 
 
 class GraspPipeline:
-    """Both networks and the arms' kinematics, loaded once and kept warm on ``device``; ``cell``
-    is the cell a plan is made in when the plan names none (default: ``Cell()``, the world is the
-    robot base frame and the table is estimated)."""
+    """Both networks and the arms' kinematics, loaded once and kept warm on ``device`` in
+    ``precision`` (core/precision.py: auto is bf16 where the hardware has it), the completion with
+    ``mc_samples`` Monte-Carlo samples (default: complete.SAMPLES); ``cell`` is the
+    cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot
+    base frame and the table is estimated)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
-                 completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True):
+                 completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
+                 precision: str = "auto", mc_samples: int | None = None):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
 
-        self.device = device
-        self.policies = {"top": GraspPolicy(top_model, device)}
+        self.device, self.precision = device, resolve_precision(precision, device)
+        self.policies = {"top": GraspPolicy(top_model, device, self.precision)}
         try:
-            self.policies["all"] = GraspPolicy(all_model, device)
+            self.policies["all"] = GraspPolicy(all_model, device, self.precision)
         except FileNotFoundError:
             self.policies["all"] = self.policies["top"]
         try:
-            self.completer = ShapeCompleter(completion_model, device)
+            self.completer = ShapeCompleter(completion_model, device, precision=self.precision,
+                                            **({"samples": mc_samples} if mc_samples else {}))
         except FileNotFoundError:  # baseline still works; stg and sag say what is missing
             self.completer = None
         self.cell = cell or Cell()
         self.check_reach = check_reach
         self._arms: dict[str, ArmReach] = {}
         self.model = {"gqcnn_top": top_model, "gqcnn_all": all_model if self.policies["all"] is not self.policies["top"] else top_model,
-                      "completion": completion_model if self.completer is not None else ""}
+                      "completion": completion_model if self.completer is not None else "", "precision": self.precision}
         self.completion_model = completion_model
 
     def plan(self, frame: Frame, method: str = "stg", max_grasps: int = 10, seed: int = 0,
@@ -220,12 +225,8 @@ class GraspPipeline:
     def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray) -> dict[int, Completion]:
         """The completion (its mesh in the cell frame) of each region by object id (1-based);
         regions whose completion leaves nothing above the table are missing."""
-        completions = {}
-        for k, r in enumerate(regions):
-            completion = self.completer.complete(points[r], camera_pose)
-            if completion.mesh is not None:
-                completions[k + 1] = completion
-        return completions
+        completed = self.completer.complete([points[r] for r in regions], camera_pose)
+        return {k + 1: c for k, c in enumerate(completed) if c.mesh is not None}
 
     def _grasp_completed_scene(self, meshes: dict, method: str, sag_network: str, seed: int,
                                clock: StageClock) -> tuple[SceneGeometry, list[Grasp], list]:

@@ -62,10 +62,8 @@ def render_views(scene: SceneGeometry, view_set: str, rng: np.random.Generator) 
     size = int(min(2 * (radius / PIXEL_SIZE + CROP / 2 + 4), MAX_VIEW_PX))
     lookup = np.zeros(max(scene.geometry_ids) + 3, np.int32)  # geometry id + 1 -> mask value (id -1: nothing)
     lookup[np.asarray(scene.geometry_ids) + 1] = np.arange(1, len(meshes) + 1)
-    views = []
-    for name, pose in view_poses(view_set, target):
-        intr = metric_intrinsics(VIEW_DISTANCE, size, size)
-        depth, ids = raycast_depth(scene.raycaster, pose, intr)
-        mask = lookup[np.clip(ids + 1, 0, len(lookup) - 1)]
-        views.append(View(name, paper_noise(depth, rng), mask, intr, pose, depth))
-    return views
+    named = view_poses(view_set, target)
+    intr = metric_intrinsics(VIEW_DISTANCE, size, size)
+    depths, ids = raycast_depth(scene.raycaster, np.array([pose for _, pose in named]), intr)  # every view in one cast
+    masks = lookup[np.clip(ids + 1, 0, len(lookup) - 1)]
+    return [View(name, paper_noise(depth, rng), mask, intr, pose, depth) for (name, pose), depth, mask in zip(named, depths, masks)]

@@ -214,7 +214,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             cam = data["camera_poses"][i]
             observed = unpack(data["inputs"][i:i + 1], model.grid)[0]
             target = unpack(data["targets"][i:i + 1], model.grid)[0]
-            mean = model.mc_samples(torch.from_numpy(observed.astype(np.float32))[None, None], samples).mean(dim=0).numpy()
+            mean = model.mc_samples(torch.from_numpy(observed.astype(np.float32))[None, None], samples)[0].mean(dim=0).numpy()
             pred = mean >= 0.5
             gt_mesh = obj.mesh.copy()
             gt_mesh.apply_transform(data["object_poses"][i])

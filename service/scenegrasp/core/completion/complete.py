@@ -1,7 +1,8 @@
 """Shape completion of one segmented object, and its mesh.
 
 1. frame the observed points in the camera-aligned grid (voxel.py) and voxelize them;
-2. T Monte-Carlo dropout passes of the network, averaged into the mean occupancy;
+2. T Monte-Carlo dropout passes of the network, averaged into the mean occupancy (every object
+   of a scene in one batch, in the pipeline's number format: core/precision.py);
 3. drop voxels below the table from the mean (not merged with the observed voxels: the network
    has them as input and reproduces the seen surface, while forcing them occupied keeps every
    sensor outlier: a 1.9 cm marker seen from above came out 2.9 cm tall; on the val objects the
@@ -23,6 +24,7 @@ from skimage import measure
 from scenegrasp.core.completion import network
 from scenegrasp.core.completion.voxel import Framing
 from scenegrasp.core.geometry import invert, transform_points
+from scenegrasp.core.precision import inference, resolve_precision
 
 SAMPLES = 10
 SMOOTHING_ITERATIONS = 5
@@ -75,26 +77,36 @@ def spread_at(completion: Completion, points_world: np.ndarray, camera_pose: np.
 
 
 class ShapeCompleter:
-    """A loaded completion network kept warm on ``device``."""
+    """A loaded completion network kept warm on ``device``, run in ``precision`` (core/precision.py)."""
 
-    def __init__(self, model: str = "completion", device: str = "cpu", samples: int = SAMPLES):
+    def __init__(self, model: str = "completion", device: str = "cpu", samples: int = SAMPLES, precision: str = "fp32"):
         self.net, self.card = network.load(model, device)
         self.device, self.samples, self.name = device, samples, str(model)
+        self.precision = resolve_precision(precision, device)
 
-    def complete(self, points_world: np.ndarray, camera_pose: np.ndarray, table_z: float = 0.0) -> Completion:
-        """Complete one object from its observed world points (N, 3) seen from ``camera_pose``."""
+    def complete(self, objects: list[np.ndarray], camera_pose: np.ndarray, table_z: float = 0.0) -> list[Completion]:
+        """Complete each object from its observed world points (N_k, 3) seen from ``camera_pose``;
+        the network runs once over all of them (timings: each object's share of that call)."""
+        if not objects:
+            return []
         t0 = time.perf_counter()
-        points_cam = transform_points(invert(camera_pose), points_world)
-        framing = Framing.of_points(points_cam, self.net.grid)
-        observed = framing.occupancy(points_cam)
-        x = torch.from_numpy(observed.astype(np.float32))[None, None].to(self.device)
+        inverse = invert(camera_pose)
+        framings, grids = [], []
+        for points_world in objects:
+            points_cam = transform_points(inverse, points_world)
+            framings.append(Framing.of_points(points_cam, self.net.grid))
+            grids.append(framings[-1].occupancy(points_cam))
+        x = torch.from_numpy(np.stack(grids).astype(np.float32))[:, None].to(self.device)
         t1 = time.perf_counter()
-        probs = self.net.mc_samples(x, self.samples).cpu().numpy()
+        with inference(self.device, self.precision):
+            probs = self.net.mc_samples(x, self.samples).cpu().numpy()  # (B, T, G, G, G)
         t2 = time.perf_counter()
-        mean = probs.mean(axis=0)
-        mesh = occupancy_mesh(mean, framing, camera_pose, table_z)
-        t3 = time.perf_counter()
-        out = Completion(mesh, mean, probs.std(axis=0), framing)
-        out.timings_ms = {"voxelize": 1e3 * (t1 - t0), "network": 1e3 * (t2 - t1), "mesh": 1e3 * (t3 - t2)}
+        out = []
+        for framing, p in zip(framings, probs):
+            t = time.perf_counter()
+            mean = p.mean(axis=0)
+            completion = Completion(occupancy_mesh(mean, framing, camera_pose, table_z), mean, p.std(axis=0), framing)
+            completion.timings_ms = {"voxelize": 1e3 * (t1 - t0) / len(objects), "network": 1e3 * (t2 - t1) / len(objects),
+                                     "mesh": 1e3 * (time.perf_counter() - t)}
+            out.append(completion)
         return out
-

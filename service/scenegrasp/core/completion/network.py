@@ -50,13 +50,15 @@ class CompletionNet(nn.Module):
 
     @torch.no_grad()
     def mc_samples(self, partial: torch.Tensor, samples: int) -> torch.Tensor:
-        """(T, G, G, G) occupancy probabilities of T Monte-Carlo dropout passes over one grid (1, 1, G, G, G)."""
+        """(B, T, G, G, G) float32 occupancy probabilities of T Monte-Carlo dropout passes over
+        each of B grids (B, 1, G, G, G), all in one batch of B x T."""
         self.eval()
         for m in self.modules():
             if isinstance(m, nn.Dropout):
                 m.train()
         try:
-            return torch.sigmoid(self.forward(partial.expand(samples, -1, -1, -1, -1)))[:, 0]
+            logits = self.forward(partial.repeat_interleave(samples, dim=0))
+            return torch.sigmoid(logits.float()).view(len(partial), samples, *partial.shape[2:])
         finally:
             self.eval()
 

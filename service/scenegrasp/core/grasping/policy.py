@@ -45,6 +45,7 @@ from scenegrasp.core.camera import Intrinsics
 from scenegrasp.core.grasping import fcgqcnn
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.image_grasps import CROP, PIXEL_SIZE, STRIDE, bin_angles, crop_centres, fill_holes, image_grasp_poses, resample_to_metric
+from scenegrasp.core.precision import inference, resolve_precision
 
 DEPTH_BINS = 8
 DEPTH_RANGE = 0.07  # m from the first grasp depth to the last, where the fingertips' limit allows
@@ -64,11 +65,12 @@ class PolicyResult:
 
 
 class GraspPolicy:
-    """A loaded FC-GQ-CNN (``model``: shipped name or .pt path) kept warm on ``device``."""
+    """A loaded FC-GQ-CNN (``model``: shipped name or .pt path) kept warm on ``device``, run in
+    ``precision`` (core/precision.py)."""
 
-    def __init__(self, model: str = "top", device: str = "cpu"):
+    def __init__(self, model: str = "top", device: str = "cpu", precision: str = "fp32"):
         self.net, self.card = fcgqcnn.load(model, device)
-        self.device = device
+        self.device, self.precision = device, resolve_precision(precision, device)
         self.name = str(model)
 
     def plan(self, depth: np.ndarray, intr: Intrinsics, camera_pose: np.ndarray, mask: np.ndarray | None = None,
@@ -120,9 +122,9 @@ class GraspPolicy:
             return []
         depths = depth_bins(float(np.percentile(z, 1)), float(np.median(deepest[on_cells])))
         t1 = time.perf_counter()
-        with torch.no_grad():
+        with inference(self.device, self.precision):
             x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
-            prob = torch.sigmoid(self.net(x)).cpu().numpy()  # (D, A, H', W')
+            prob = torch.sigmoid(self.net(x).float()).cpu().numpy()  # (D, A, H', W')
         assert prob.shape[2:] == u.shape, "crop_centres disagrees with the network's output grid"
         t2 = time.perf_counter()
         surface = image[centre]  # (H', W') depth seen there

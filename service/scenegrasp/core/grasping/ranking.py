@@ -48,6 +48,7 @@ RANDOM_SEEDS = 13  # fixed random start configurations besides READY_JOINTS (a f
 IK_ITERATIONS = 60
 IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
+CHECK_BATCH = 2  # grasps checked per batch, in multiples of the grasps asked for
 
 
 ROBOTS = {"panda": ("panda.urdf", "panda_hand"), "fr3": ("fr3.urdf", "hand")}  # arm: (its chain in core/robots, the hand link)
@@ -202,11 +203,14 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
          max_reach_checks: int = 80, centres: dict[int, np.ndarray] | None = None,
          dropped: dict[str, list[Grasp]] | None = None) -> list[Grasp]:
     """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to
-    skip) and reachable by ``reach`` (or None to skip; the best ``max_reach_checks`` collision-free
-    grasps are tried in one batch); a reachable twin replaces its grasp. ``grasps`` are not changed.
-    With ``centres`` (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by quality -
-    COM_WEIGHT x the distance to the farthest of their object's centres. ``dropped``, when given,
-    gets the grasps each check dropped ("collision", "reach")."""
+    skip) and reachable by ``reach`` (or None to skip; at most the best ``max_reach_checks``
+    collision-free grasps are tried); a reachable twin replaces its grasp. ``grasps`` are not
+    changed. With ``centres`` (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by
+    quality - COM_WEIGHT x the distance to the farthest of their object's centres. The checks run
+    best first in batches of CHECK_BATCH x ``max_grasps`` and stop once ``max_grasps`` have passed
+    both: the answer is that of checking every grasp, without the checks of those it would not
+    have kept. ``dropped``, when given, gets the grasps each check dropped ("collision", "reach")
+    among those checked."""
     from scenegrasp.core.grasping.analytic import collision_free
 
     def score(g: Grasp) -> float:
@@ -217,15 +221,22 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
 
     lost: dict[str, list[Grasp]] = {"collision": [], "reach": []}
     ordered = sorted((replace(g, score=score(g)) for g in grasps), key=lambda g: -g.score)
-    if scene is not None and ordered:
-        free = collision_free(scene, np.array([g.pose for g in ordered]))
-        lost["collision"] = [g for g, ok in zip(ordered, free) if not ok]
-        ordered = [g for g, ok in zip(ordered, free) if ok]
-    if reach is not None and ordered:
-        candidates = ordered[:max_reach_checks]
-        _, ok, used = reach.solutions(np.array([g.pose for g in candidates]))
-        lost["reach"] = [g for g, reached in zip(candidates, ok) if not reached]
-        ordered = [replace(g, pose=pose) for g, reached, pose in zip(candidates, ok, used) if reached]
+    kept, reach_checks, batch = [], 0, CHECK_BATCH * max(max_grasps, 1)
+    for start in range(0, len(ordered), batch):
+        if len(kept) >= max_grasps or (reach is not None and reach_checks >= max_reach_checks):
+            break
+        chunk = ordered[start:start + batch]
+        if scene is not None:
+            free = collision_free(scene, np.array([g.pose for g in chunk]))
+            lost["collision"] += [g for g, ok in zip(chunk, free) if not ok]
+            chunk = [g for g, ok in zip(chunk, free) if ok]
+        if reach is not None and chunk:
+            chunk = chunk[:max_reach_checks - reach_checks]
+            reach_checks += len(chunk)
+            _, ok, used = reach.solutions(np.array([g.pose for g in chunk]))
+            lost["reach"] += [g for g, reached in zip(chunk, ok) if not reached]
+            chunk = [replace(g, pose=pose) for g, reached, pose in zip(chunk, ok, used) if reached]
+        kept += chunk
     if dropped is not None:
         dropped.update(lost)
-    return ordered[:max_grasps]
+    return kept[:max_grasps]

@@ -1,0 +1,37 @@
+"""The number format both networks run in: ``fp32``, or ``bf16`` (torch autocast: convolutions and
+matrix products in bfloat16, everything else, and every result handed on, in float32).
+
+``auto`` picks bf16 where the hardware computes it natively: a CUDA GPU, or a CPU with AMX tiles
+or AVX-512 BF16 (Intel Sapphire Rapids and later, AMD Zen 4 and later); elsewhere bf16 is
+emulated and slower than fp32, so ``auto`` stays at fp32. Answers therefore depend on the
+machine's format by a little: bf16 keeps 8 bits of mantissa, and the grasp network's qualities
+move by about 0.001 on average (0.02 at most) against fp32.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import torch
+
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def resolve_precision(precision: str, device: str) -> str:
+    """``fp32`` or ``bf16`` for ``precision`` (auto, fp32, bf16) on ``device`` (cpu, cuda)."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision {precision!r}: use one of {', '.join(PRECISIONS)}")
+    if precision != "auto":
+        return precision
+    if device == "cuda":
+        return "bf16"
+    return "bf16" if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported() else "fp32"
+
+
+def inference(device: str, precision: str):
+    """The context a network's forward pass runs in: no gradients, and autocast for bf16."""
+    stack = contextlib.ExitStack()
+    stack.enter_context(torch.no_grad())
+    if precision == "bf16":
+        stack.enter_context(torch.autocast(device_type=device, dtype=torch.bfloat16))
+    return stack
