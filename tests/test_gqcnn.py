@@ -220,6 +220,25 @@ def test_policy_plans_grasps_on_a_box_seen_at_45_degrees():
         assert np.linalg.norm(g.pose[:2, 3]) < 0.06 and 0 < g.width <= 0.08 and g.object_id == 1
 
 
+def test_bf16_plans_the_grasps_fp32_plans():
+    """core/precision.py: bf16 (autocast) and fp32 give the same best grasp on the 45 deg box,
+    qualities within 0.02, as float32 for numpy; a format that does not exist is refused by name."""
+    if not (checkpoint.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+        pytest.skip("model 'top' not shipped")
+    from scenegrasp.core.grasping.policy import GraspPolicy
+    from scenegrasp.core.precision import resolve_precision
+
+    scene = analytic.SceneGeometry([_box_on_table()], cast_table=True)
+    cam = camera_on_sphere(np.array([0, 0, 0.03]), 0.9, np.deg2rad(45), 0.0)
+    depth, ids = raycast_depth(scene.raycaster, cam, KINECT)
+    mask = (ids == scene.geometry_ids[0]).astype(np.int32)
+    fp32, bf16 = (GraspPolicy("top", precision=p).plan(depth, KINECT, cam, mask, top_k=5).grasps for p in ("fp32", "bf16"))
+    assert fp32 and bf16 and np.linalg.norm(fp32[0].pose[:3, 3] - bf16[0].pose[:3, 3]) < 0.005
+    assert abs(fp32[0].quality - bf16[0].quality) < 0.02 and isinstance(bf16[0].quality, float)
+    with pytest.raises(ValueError, match="fp16"):
+        resolve_precision("fp16", "cpu")
+
+
 @pytest.mark.parametrize("elevation", [27, 45])
 def test_policy_grasps_are_not_in_the_air_above_a_low_box(elevation):
     """Seen from the side, a low box's far top face lies well behind its nearest point: depths in

@@ -147,13 +147,14 @@ def test_checking_best_first_in_batches_keeps_the_answer_of_checking_all(reach, 
     rng = np.random.default_rng(0)
     grasps = [Grasp(top_down_pose(np.array([x, y, 0.035]), np.array([np.cos(a), np.sin(a)])), 0.06, float(q))
               for x, y, a, q in zip(rng.uniform(-0.05, 0.05, 60), rng.uniform(-0.05, 1.2, 60), rng.uniform(0, np.pi, 60), rng.random(60))]
-    batched = {k: rank(grasps, scene, reach, max_grasps=k) for k in (1, 3, 60)}
+    cases = [(k, checks) for k in (1, 3, 60) for checks in (5, 80)]  # 5: the reach budget ends inside a batch
+    batched = {case: rank(grasps, scene, reach, max_grasps=case[0], max_reach_checks=case[1]) for case in cases}
     monkeypatch.setattr(ranking, "CHECK_BATCH", 1000)  # one batch: every grasp checked
     dropped = {}
     assert 3 < len(rank(grasps, scene, reach, max_grasps=60, dropped=dropped)) < 60 and dropped["collision"] and dropped["reach"]
-    for k, answer in batched.items():
-        full = rank(grasps, scene, reach, max_grasps=k)
-        assert [(g.quality, g.pose.tobytes()) for g in answer] == [(g.quality, g.pose.tobytes()) for g in full], k
+    for (k, checks), answer in batched.items():
+        full = rank(grasps, scene, reach, max_grasps=k, max_reach_checks=checks)
+        assert [(g.quality, g.pose.tobytes()) for g in answer] == [(g.quality, g.pose.tobytes()) for g in full], (k, checks)
 
 
 def _npy(a) -> bytes:

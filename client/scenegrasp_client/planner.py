@@ -15,6 +15,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,10 +133,13 @@ def _grasps(items) -> list[PlannedGrasp]:
 class PlannerClient:
     """A client of one service; ``url`` is http(s)://host:port (POST /v2/plan) or grpc://host:port
     (scenegrasp.v2.GraspPlanner); ``token``: the server's bearer token (`serve --token-file`);
-    ``grpc_root_cert``: PEM bytes of the CA that signed a TLS gRPC server's certificate."""
+    ``grpc_root_cert``: PEM bytes of the CA that signed a TLS gRPC server's certificate;
+    ``overload_retries``: how many times a plan refused for a full queue (429 / RESOURCE_EXHAUSTED)
+    is sent again after the server's wait (default 0: the refusal is raised at once)."""
 
-    def __init__(self, url: str, timeout_s: float = 60.0, token: str | None = None, grpc_root_cert: bytes | None = None):
-        self.url, self.timeout_s = url.rstrip("/"), timeout_s
+    def __init__(self, url: str, timeout_s: float = 60.0, token: str | None = None, grpc_root_cert: bytes | None = None,
+                 overload_retries: int = 0):
+        self.url, self.timeout_s, self.overload_retries = url.rstrip("/"), timeout_s, overload_retries
         self._headers = {"Authorization": f"Bearer {token}"} if token else {}
         self._metadata = [("authorization", f"Bearer {token}")] if token else None
         self._stub = None
@@ -163,9 +167,14 @@ class PlannerClient:
                 or not np.allclose(camera_pose[3], [0, 0, 0, 1]) or np.linalg.det(camera_pose[:3, :3]) < 0:
             raise ValueError("camera_pose must be a (4, 4) rigid camera-to-world transform")
         sag_network = sag_model or sag_network
-        if self._stub is not None:
-            return self._plan_grpc(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug)
-        return self._plan_http(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug)
+        send = self._plan_grpc if self._stub is not None else self._plan_http
+        for retry in range(self.overload_retries + 1):
+            try:
+                return send(depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug)
+            except PlannerError as exc:
+                if exc.retry_after_s is None or retry == self.overload_retries:
+                    raise
+                time.sleep(exc.retry_after_s)
 
     def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug) -> PlanAnswer:
         import requests

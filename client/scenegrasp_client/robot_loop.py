@@ -32,6 +32,7 @@ from scenegrasp_client.motion import MIN_QUALITY, execute_first_feasible
 from scenegrasp_client.planner import PlannerClient, PlannerError, pose_from_json, pose_json
 
 CAMERA_MODES = ("fixed", "wrist")  # a camera fixed in the cell (eye-to-hand) or riding on the hand (eye-in-hand)
+OVERLOAD_RETRIES = 5  # plans a busy shared planner refused that the robot loop sends again after its wait
 
 
 @dataclass
@@ -159,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
 
     with open(args.cell) as f:
         cell = RobotCell.from_json(json.load(f))
-    planner, attempts = PlannerClient(args.planner), []
+    planner, attempts = PlannerClient(args.planner, overload_retries=OVERLOAD_RETRIES), []  # a shared planner may be busy
 
     def report(attempt: Attempt) -> None:
         attempts.append(attempt)

@@ -7,7 +7,8 @@
 #
 # The image is the repository's Dockerfile (serve-only environment); push it where the cluster
 # pulls from and set `image` below. On GPU nodes use the CUDA image (Dockerfile header) and add
-# `nvidia.com/gpu: 1` to the container's limits: `--device auto` then plans on the GPU. Each
+# `nvidia.com/gpu: 1` to the container's limits (and a memory limit measured on the GPU node):
+# `--device auto` then plans on the GPU. Each
 # replica keeps both networks warm and plans one request at a time; `--max-queue` bounds what it
 # admits (full: 429 / RESOURCE_EXHAUSTED with Retry-After at once).
 ---
@@ -27,8 +28,7 @@ kind: Deployment
 metadata:
   name: scenegrasp
   labels: {app.kubernetes.io/name: scenegrasp}
-spec:
-  replicas: 1
+spec:  # no replicas: the autoscaler sets them (an apply would reset them)
   selector:
     matchLabels: {app.kubernetes.io/name: scenegrasp}
   strategy:
@@ -48,7 +48,9 @@ spec:
       containers:
         - name: planner
           image: scenegrasp:0.1.0
-          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --max-queue, "8",
+          # --precision auto: bf16 on nodes that compute it natively (core/precision.py); pin fp32 or bf16 where
+          # nodes differ and replicas must give the same answers
+          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --precision, auto, --max-queue, "8",
                  --token-file, /var/run/secrets/scenegrasp/token]
           ports:
             - {name: http, containerPort: 8000}
@@ -56,21 +58,23 @@ spec:
           env:
             - {name: OMP_NUM_THREADS, value: "2"}  # torch's threads = the CPUs requested below
           resources:
-            requests: {cpu: "2", memory: 1Gi}  # one replica: 480-503 MB resident in a 45-minute soak
-            limits: {memory: 2Gi}
+            requests: {cpu: "2", memory: 1Gi}  # one CPU replica: 480-680 MB resident in the soaks (README)
+            limits: {memory: 2Gi}  # CPU; a CUDA process holds more (its runtime): measure it before setting a GPU pod's
           # liveness: the process answers (/healthz is open, needs no token, never waits on a plan)
           livenessProbe:
             httpGet: {path: /healthz, port: http}
             periodSeconds: 10
             failureThreshold: 3
           # readiness: the models are warm and the server is not draining (gRPC health, open like /healthz)
-          readinessProbe:
+          readinessProbe:  # answered on a spare gRPC thread, never behind the queue
             grpc: {port: 50051}
             periodSeconds: 5
-            failureThreshold: 1
+            timeoutSeconds: 3
+            failureThreshold: 2
           startupProbe:  # loading and warming both networks: about 20 s on two CPU cores
             grpc: {port: 50051}
             periodSeconds: 5
+            timeoutSeconds: 3
             failureThreshold: 36
           lifecycle:
             preStop:  # keep serving while the endpoints drop this pod, then SIGTERM starts the drain
@@ -97,14 +101,12 @@ spec:
       pods:
         metric: {name: scenegrasp_queue_depth}
         target: {type: AverageValue, averageValue: "4"}
-  behavior:
-    scaleDown: {stabilizationWindowSeconds: 300}  # a replica costs a warm-up (models) to bring back
 ---
 apiVersion: policy/v1
 kind: PodDisruptionBudget
 metadata:
   name: scenegrasp
 spec:
-  minAvailable: 1
+  maxUnavailable: 1  # one replica at a time may be evicted (a lone replica too, or a node drain would hang)
   selector:
     matchLabels: {app.kubernetes.io/name: scenegrasp}

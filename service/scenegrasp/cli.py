@@ -138,6 +138,8 @@ def cmd_bench(args) -> int:
             report.draw_view(out / name, frame, grasp, f"{trial.planner} {trial.object} {trial.angle:g} deg yaw "
                              f"{trial.orientation:g}: {'success' if trial.success else trial.reason}")
 
+    from scenegrasp.core.precision import resolve_precision
+
     for name in args.planner.split(","):
         planner = make_planner(name, objects, args.seed, precision=args.precision, mc_samples=args.mc_samples)
         if kind == "single":
@@ -147,7 +149,8 @@ def cmd_bench(args) -> int:
                                          args.world_frame, args.camera)
         all_trials = [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
     meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
-            "world_frame": args.world_frame, "camera": args.camera, "precision": args.precision, "mc_samples": args.mc_samples}
+            "world_frame": args.world_frame, "camera": args.camera,
+            "precision": resolve_precision(args.precision, "cpu"), "mc_samples": args.mc_samples}  # the format the planners ran in
     if kind == "single":
         result = report.write_single(out, all_trials, meta)
     else:

@@ -42,6 +42,9 @@ ROBOTS = {planner_pb2.ROBOT_UNSPECIFIED: "panda", planner_pb2.ROBOT_PANDA: "pand
 VIEW_KINDS = {"input": planner_pb2.VIEW_KIND_INPUT, "top": planner_pb2.VIEW_KIND_TOP, "side": planner_pb2.VIEW_KIND_SIDE}
 
 
+SPARE_THREADS = 4  # gRPC threads beyond the admitted plans': refusals, health checks, reflection
+
+
 def _packed(detail) -> any_pb2.Any:
     """A google.rpc detail message packed for Status.details."""
     packed = any_pb2.Any()
@@ -195,7 +198,9 @@ def start_grpc(service: PlannerService, port: int, host: str = "[::]", token: st
     """Start the gRPC server (planner, health, reflection); health turns SERVING when the service
     is ready. ``token``: the bearer token RPCs must carry (health excepted); ``tls``: (certificate
     chain, private key) PEM bytes for a TLS port instead of an insecure one."""
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=8), interceptors=[TokenInterceptor(token)] if token else [],
+    # a thread per admitted plan (each waits on its plan) and SPARE_THREADS more, so that a refusal or a
+    # health check never waits behind the queue
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=service.max_queue + SPARE_THREADS), interceptors=[TokenInterceptor(token)] if token else [],
                          options=[("grpc.max_receive_message_length", MAX_UPLOAD_BYTES + 1024 * 1024)])
     planner_pb2_grpc.add_GraspPlannerServicer_to_server(GraspPlannerServicer(service), server)
     health_servicer = health.HealthServicer()

@@ -13,7 +13,8 @@ toggle them:
     camera_NAME             each virtual view (top, side0..) as a frustum (lines)
     grasp_I_score_S         a kept grasp (rank I, ranking score S in hundredths: no dots, which
                             glTF loaders strip from names): the open gripper, red (low score) to green
-    dropped_STAGE           the candidates dropped by ``collision`` or ``reach`` (grey, dark grey)
+    dropped_STAGE           the candidates dropped by ``collision`` or ``reach`` (grey, dark grey), among
+                            those checked (ranking stops checking once max_grasps have passed)
     robot_base_x|y|z        the robot base frame's axes, 20 cm (x red, y green, z blue)
 """
 

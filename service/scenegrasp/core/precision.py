@@ -1,7 +1,9 @@
 """The number format both networks run in: ``fp32``, or ``bf16`` (torch autocast: convolutions and
-matrix products in bfloat16, everything else, and every result handed on, in float32).
+matrix products in bfloat16, and the layers between them on their bfloat16 outputs; every result
+handed on to numpy is float32).
 
-``auto`` picks bf16 where the hardware computes it natively: a CUDA GPU, or a CPU with AMX tiles
+``auto`` picks bf16 where the hardware computes it natively: a CUDA GPU that supports it
+(Ampere and later), or a CPU with AMX tiles
 or AVX-512 BF16 (Intel Sapphire Rapids and later, AMD Zen 4 and later); elsewhere bf16 is
 emulated and slower than fp32, so ``auto`` stays at fp32. Answers therefore depend on the
 machine's format by a little: bf16 keeps 8 bits of mantissa, and the grasp network's qualities
@@ -24,7 +26,7 @@ def resolve_precision(precision: str, device: str) -> str:
     if precision != "auto":
         return precision
     if device == "cuda":
-        return "bf16"
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
     return "bf16" if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported() else "fp32"
 
 

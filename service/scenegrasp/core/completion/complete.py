@@ -1,4 +1,4 @@
-"""Shape completion of one segmented object, and its mesh.
+"""Shape completion of segmented objects, and their meshes.
 
 1. frame the observed points in the camera-aligned grid (voxel.py) and voxelize them;
 2. T Monte-Carlo dropout passes of the network, averaged into the mean occupancy (every object
@@ -27,6 +27,7 @@ from scenegrasp.core.geometry import invert, transform_points
 from scenegrasp.core.precision import inference, resolve_precision
 
 SAMPLES = 10
+BATCH_GRIDS = 80  # grids (objects x samples) per forward pass: about 40 MB of activations in float32
 SMOOTHING_ITERATIONS = 5
 SURFACE_INSET = 0.5  # voxels the level-0.5 surface is moved inwards (see occupancy_mesh)
 
@@ -86,7 +87,8 @@ class ShapeCompleter:
 
     def complete(self, objects: list[np.ndarray], camera_pose: np.ndarray, table_z: float = 0.0) -> list[Completion]:
         """Complete each object from its observed world points (N_k, 3) seen from ``camera_pose``;
-        the network runs once over all of them (timings: each object's share of that call)."""
+        the network runs over all of them in batches of BATCH_GRIDS grids (timings: each object's
+        share of those calls)."""
         if not objects:
             return []
         t0 = time.perf_counter()
@@ -98,8 +100,10 @@ class ShapeCompleter:
             grids.append(framings[-1].occupancy(points_cam))
         x = torch.from_numpy(np.stack(grids).astype(np.float32))[:, None].to(self.device)
         t1 = time.perf_counter()
+        step = max(1, BATCH_GRIDS // self.samples)
         with inference(self.device, self.precision):
-            probs = self.net.mc_samples(x, self.samples).cpu().numpy()  # (B, T, G, G, G)
+            probs = np.concatenate([self.net.mc_samples(x[k:k + step], self.samples).cpu().numpy()
+                                    for k in range(0, len(x), step)])  # (B, T, G, G, G)
         t2 = time.perf_counter()
         out = []
         for framing, p in zip(framings, probs):

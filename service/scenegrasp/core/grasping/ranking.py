@@ -48,7 +48,8 @@ RANDOM_SEEDS = 13  # fixed random start configurations besides READY_JOINTS (a f
 IK_ITERATIONS = 60
 IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
-CHECK_BATCH = 2  # grasps checked per batch, in multiples of the grasps asked for
+CHECK_BATCH = 2  # grasps checked per batch, in multiples of the grasps asked for ...
+MIN_CHECK_BATCH = 16  # ... and at least this many (each batch is one inverse-kinematics solve of 60 iterations)
 
 
 ROBOTS = {"panda": ("panda.urdf", "panda_hand"), "fr3": ("fr3.urdf", "hand")}  # arm: (its chain in core/robots, the hand link)
@@ -207,7 +208,7 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
     collision-free grasps are tried); a reachable twin replaces its grasp. ``grasps`` are not
     changed. With ``centres`` (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by
     quality - COM_WEIGHT x the distance to the farthest of their object's centres. The checks run
-    best first in batches of CHECK_BATCH x ``max_grasps`` and stop once ``max_grasps`` have passed
+    best first in batches of CHECK_BATCH x ``max_grasps`` (at least MIN_CHECK_BATCH) and stop once ``max_grasps`` have passed
     both: the answer is that of checking every grasp, without the checks of those it would not
     have kept. ``dropped``, when given, gets the grasps each check dropped ("collision", "reach")
     among those checked."""
@@ -221,7 +222,7 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
 
     lost: dict[str, list[Grasp]] = {"collision": [], "reach": []}
     ordered = sorted((replace(g, score=score(g)) for g in grasps), key=lambda g: -g.score)
-    kept, reach_checks, batch = [], 0, CHECK_BATCH * max(max_grasps, 1)
+    kept, reach_checks, batch = [], 0, max(CHECK_BATCH * max_grasps, MIN_CHECK_BATCH)
     for start in range(0, len(ordered), batch):
         if len(kept) >= max_grasps or (reach is not None and reach_checks >= max_reach_checks):
             break
