@@ -128,6 +128,7 @@ class GraspPipeline:
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
 
+        _one_blas_thread()
         self.device, self.precision = device, resolve_precision(precision, device)
         self.policies = {"top": GraspPolicy(top_model, device, self.precision)}
         try:
@@ -263,6 +264,20 @@ class GraspPipeline:
                 result.diagnostics["debug_error"] = f"{type(exc).__name__}: {exc}"
             timings["debug"] = 1e3 * (time.perf_counter() - t0)
         return result
+
+
+def _one_blas_thread() -> None:
+    """Limit numpy's and scipy's BLAS (OpenBLAS) to one thread for the whole process (threadpoolctl).
+
+    Between two calls OpenBLAS's threads spin, waiting for work, and on a 2-core machine they took
+    the cores from torch's threads: the completion network took 44-72 ms inside a plan against
+    15 ms with OpenBLAS at one thread (median of 8 one-object STG plans, whole plan 98-121 ms
+    against 62 ms). The pipeline's numpy products are small (N x 3 by 3 x 3), so one thread loses
+    nothing there; torch keeps its own threads."""
+    import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit reaches it too)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
 
 
 def _found(object_id: int, points: np.ndarray, cell_pose: np.ndarray, mesh=None) -> ObjectFound:

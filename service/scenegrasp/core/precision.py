@@ -8,6 +8,12 @@ or AVX-512 BF16 (Intel Sapphire Rapids and later, AMD Zen 4 and later); elsewher
 emulated and slower than fp32, so ``auto`` stays at fp32. Answers therefore depend on the
 machine's format by a little: bf16 keeps 8 bits of mantissa, and the grasp network's qualities
 move by about 0.001 on average (0.02 at most) against fp32.
+
+Both networks also keep weights and inputs channels-last (NHWC, NDHWC), the layout in which
+oneDNN's CPU convolutions run fastest: the FC-GQ-CNN on 8 depth bins of a 120 x 120 px image
+took 17.9 ms (fp32), 7.9 (bf16), 10.6 (fp32 channels-last) and 3.3 ms (bf16 channels-last); the
+completion network's 10 samples 17.2, 6.8 and 5.8 ms (bf16 channels-last) on this project's
+2-core Sapphire Rapids machine.
 """
 
 from __future__ import annotations

@@ -59,29 +59,35 @@ class GraspSet:
 class SceneGeometry:
     """Object meshes in the world frame plus the table plane z = ``table_z``, for ray casting and
     collision. Collision checks always include the table; ray casting (``raycaster``, for depth
-    images) sees it too with ``cast_table``, after the meshes (so their geometry ids are 0..M-1)."""
+    images) sees it too with ``cast_table``, after the meshes (so their geometry ids are 0..M-1).
+
+    A mesh's fcl bounding-volume hierarchy is built when a collision check first reaches it
+    (``collision_object``; the check's broad phase is its axis-aligned ``bounds``): building them
+    took 49 ms for a 6-object clutter scene's 22,000 triangles, and ranking reaches few objects."""
 
     def __init__(self, meshes: list[trimesh.Trimesh], table_z: float = 0.0, cast_table: bool = False):
         self.meshes = meshes
         self.table_z = table_z
         self.raycaster = o3d.t.geometry.RaycastingScene()
-        self.geometry_ids = [self.raycaster.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(
-            o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(m.vertices), o3d.utility.Vector3iVector(m.faces))))
-            for m in meshes]
+        self.geometry_ids = [self.raycaster.add_triangles(o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
+                                                          o3d.core.Tensor(np.asarray(m.faces, np.uint32))) for m in meshes]
         self.casts_table = cast_table
         if cast_table:
             self.raycaster.add_triangles(table_triangles().translate([0.0, 0.0, table_z]))
-        self.manager = fcl.DynamicAABBTreeCollisionManager()
-        self._fcl_objects = []
-        for m in meshes:
+        self.bounds = np.array([m.bounds for m in meshes]).reshape(-1, 2, 3)  # (M, 2, 3) m, each mesh's (min, max)
+        self._fcl_objects: dict[int, fcl.CollisionObject] = {}
+        self.normals = [np.asarray(m.face_normals) for m in meshes]
+
+    def collision_object(self, k: int) -> fcl.CollisionObject:
+        """The fcl object of mesh ``k`` (its bounding-volume hierarchy built on first use)."""
+        if k not in self._fcl_objects:
+            m = self.meshes[k]
             bvh = fcl.BVHModel()
             bvh.beginModel(len(m.vertices), len(m.faces))
             bvh.addSubModel(np.asarray(m.vertices, float), np.asarray(m.faces, int))
             bvh.endModel()
-            self._fcl_objects.append(fcl.CollisionObject(bvh, fcl.Transform()))
-        self.manager.registerObjects(self._fcl_objects)
-        self.manager.setup()
-        self.normals = [np.asarray(m.face_normals) for m in meshes]
+            self._fcl_objects[k] = fcl.CollisionObject(bvh, fcl.Transform())
+        return self._fcl_objects[k]
 
     def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(distance (N,), hit point (N, 3), outward normal (N, 3)) of rays; distance inf on a miss."""
@@ -118,23 +124,29 @@ def collision_free(scene: SceneGeometry, poses: np.ndarray) -> np.ndarray:
     """(G,) True where the open hand, swept from its pre-grasp pose to ``poses`` (G, 4, 4),
     touches neither an object nor the table."""
     free = np.ones(len(poses), bool)
-    # table: lowest corner of every swept part, the cylinder approximated by its bounding box
+    # every swept part's corners in the world (the cylinder's bounding box): the table check, and
+    # the broad phase (the parts' and meshes' axis-aligned boxes) before fcl's exact test
     parts = [(c, h + np.array([0, 0, STANDOFF / 2])) for c, h in hand.hand_boxes(hand.MAX_OPENING)]
     fc, fr, fh = hand.flange_cylinder()
     parts.append((fc, np.array([fr, fr, fh + STANDOFF / 2])))
+    corners = []  # per part (G, 8, 3)
     for centre, half in parts:
         pts = centre - np.array([0, 0, STANDOFF / 2]) + _corners(half)  # (8, 3) in TCP frame
-        world_z = np.einsum("gj,kj->gk", poses[:, 2, :3], pts) + poses[:, 2, 3:4]
-        free &= world_z.min(axis=1) > scene.table_z + 0.002
-    shapes = _hand_collision_objects()
+        corners.append(np.einsum("gij,kj->gki", poses[:, :3, :3], pts) + poses[:, None, :3, 3])
+        free &= corners[-1][:, :, 2].min(axis=1) > scene.table_z + 0.002
+    box_lo, box_hi = np.stack([c.min(axis=1) for c in corners]), np.stack([c.max(axis=1) for c in corners])  # (P, G, 3)
+    near = (np.all(scene.bounds[:, 0] <= box_hi[:, :, None], axis=-1)
+            & np.all(scene.bounds[:, 1] >= box_lo[:, :, None], axis=-1))  # (P, G, M) part g may touch mesh m
+    shapes = _hand_collision_objects()  # the same parts, in the same order
     request = fcl.CollisionRequest()
-    for g in np.flatnonzero(free):
+    for g in np.flatnonzero(free & near.any(axis=(0, 2))):
         rot, t = poses[g, :3, :3], poses[g, :3, 3]
-        for obj, centre in shapes:
+        for part, (obj, centre) in enumerate(shapes):
+            meshes = np.flatnonzero(near[part, g])
+            if not len(meshes):
+                continue
             obj.setTransform(fcl.Transform(rot, t + rot @ centre))
-            data = fcl.CollisionData(request=request)
-            scene.manager.collide(obj, data, fcl.defaultCollisionCallback)
-            if data.result.is_collision:
+            if any(fcl.collide(obj, scene.collision_object(int(k)), request, fcl.CollisionResult()) for k in meshes):
                 free[g] = False
                 break
     return free

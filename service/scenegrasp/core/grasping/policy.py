@@ -70,6 +70,7 @@ class GraspPolicy:
 
     def __init__(self, model: str = "top", device: str = "cpu", precision: str = "fp32"):
         self.net, self.card = fcgqcnn.load(model, device)
+        self.net = self.net.to(memory_format=torch.channels_last)  # core/precision.py: the layout oneDNN runs fastest
         self.device, self.precision = device, resolve_precision(precision, device)
         self.name = str(model)
 
@@ -124,6 +125,7 @@ class GraspPolicy:
         t1 = time.perf_counter()
         with inference(self.device, self.precision):
             x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
+            x = x.contiguous(memory_format=torch.channels_last)
             prob = torch.sigmoid(self.net(x).float()).cpu().numpy()  # (D, A, H', W')
         assert prob.shape[2:] == u.shape, "crop_centres disagrees with the network's output grid"
         t2 = time.perf_counter()
