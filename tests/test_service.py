@@ -388,14 +388,17 @@ def test_a_full_queue_refuses_at_once_and_the_gauge_returns_to_zero(small_server
 
 
 def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
-    """While a SAG plan runs, a request with a 50 ms timeout waits in the queue: it is answered
-    504 and its plan is dropped before it starts (counted as cancelled or past its deadline);
-    the same over gRPC with a short deadline; then the gauge is back to zero."""
+    """While a SAG plan of a 6-object clutter frame runs (about 0.5 s), a request with a 50 ms
+    timeout waits in the queue: it is answered 504 and its plan is dropped before it starts
+    (counted as cancelled or past its deadline); the same over gRPC with a short deadline; then
+    the gauge is back to zero."""
+    from scenegrasp.bench.latency import scene_frames
     from scenegrasp_client._proto import planner_pb2_grpc
 
+    clutter = scene_frames()["clutter"]
     before = _queue_metrics(small_server)
     with ThreadPoolExecutor(2) as pool:
-        slow = pool.submit(_post, small_server, _npy(frame.depth), _body(frame, method="sag"))
+        slow = pool.submit(_post, small_server, _npy(clutter.depth), _body(clutter, method="sag"))
         time.sleep(0.05)
         quick = _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": 0.05}))
         assert quick.status_code == 504

@@ -48,9 +48,8 @@ spec:  # no replicas: the autoscaler sets them (an apply would reset them)
       containers:
         - name: planner
           image: scenegrasp:0.1.0
-          # --precision auto: bf16 on nodes that compute it natively (core/precision.py); pin fp32 or bf16 where
-          # nodes differ and replicas must give the same answers
-          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --precision, auto, --max-queue, "8",
+          # --precision fp32 (the default; bf16 is faster and moves success rates, README: latency)
+          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --precision, fp32, --max-queue, "8",
                  --token-file, /var/run/secrets/scenegrasp/token]
           ports:
             - {name: http, containerPort: 8000}

@@ -117,14 +117,14 @@ class StageClock:
 
 class GraspPipeline:
     """Both networks and the arms' kinematics, loaded once and kept warm on ``device`` in
-    ``precision`` (core/precision.py: auto is bf16 where the hardware has it), the completion with
+    ``precision`` (core/precision.py: fp32, bf16, or auto: bf16 where the hardware has it), the completion with
     ``mc_samples`` Monte-Carlo samples (default: complete.SAMPLES); ``cell`` is the
     cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot
     base frame and the table is estimated)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
                  completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
-                 precision: str = "auto", mc_samples: int | None = None):
+                 precision: str = "fp32", mc_samples: int | None = None):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
 

@@ -1,4 +1,4 @@
-"""The number format both networks run in: ``fp32``, or ``bf16`` (torch autocast: convolutions and
+"""The number format both networks run in: ``fp32`` (the default everywhere), or ``bf16`` (torch autocast: convolutions and
 matrix products in bfloat16, and the layers between them on their bfloat16 outputs; every result
 handed on to numpy is float32).
 
