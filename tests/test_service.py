@@ -388,7 +388,7 @@ def test_a_full_queue_refuses_at_once_and_the_gauge_returns_to_zero(small_server
 
 
 def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
-    """While a SAG plan of a 6-object clutter frame runs (about 0.5 s), a request with a 50 ms
+    """While a SAG plan of a 6-object clutter frame runs (0.4-0.6 s), a request with a 50 ms
     timeout waits in the queue: it is answered 504 and its plan is dropped before it starts
     (counted as cancelled or past its deadline); the same over gRPC with a short deadline; then
     the gauge is back to zero."""

@@ -8,6 +8,7 @@ import os
 import sys
 from pathlib import Path
 
+from scenegrasp.core.precision import DEFAULT_PRECISION
 from scenegrasp_client.robot_loop import CAMERA_MODES
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -103,7 +104,7 @@ def cmd_bench(args) -> int:
     if args.protocol == "latency":
         from scenegrasp.bench.latency import run_latency
 
-        result = run_latency(args.url, args.repeats)
+        result = run_latency(args.url, args.repeats, precision=args.precision)
         print(json.dumps(result, indent=1))
         if args.out:
             Path(args.out).mkdir(parents=True, exist_ok=True)
@@ -347,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default=None, choices=["kinect", "d435", "d435-hd", *CAMERA_MODES],
                    help="the real camera's model: Kinect 360 (640x480, the default), RealSense D435 at 848x480 or 1280x720; "
                         "cell: fixed in the cell (Kinect, the default) or on the hand (D435)")
-    p.add_argument("--precision", default="fp32", help="single, clutter: the pipeline's number format (fp32, bf16, auto)")
+    p.add_argument("--precision", default=DEFAULT_PRECISION, help="single, clutter, latency: the pipeline's number format (fp32, bf16, auto)")
     p.add_argument("--mc-samples", type=int, default=None, help="single, clutter: Monte-Carlo dropout samples of the completion "
                    "(default: the pipeline's)")
     p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
@@ -374,7 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grpc-port", type=int, default=50051)
     p.add_argument("--host", default="0.0.0.0")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
-    p.add_argument("--precision", default="fp32",
+    p.add_argument("--precision", default=DEFAULT_PRECISION,
                    help="the networks' number format: fp32 (default), bf16, or auto (bf16 where the GPU or CPU computes it natively)")
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")

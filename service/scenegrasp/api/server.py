@@ -28,7 +28,7 @@ from scenegrasp.api.grpc_server import SERVICE_NAME, start_grpc
 from scenegrasp.api.http import create_app
 from scenegrasp.api.service import DEFAULT_MAX_QUEUE, JsonFormatter, PlannerService
 from scenegrasp.core.cell import Cell
-from scenegrasp.core.precision import resolve_precision
+from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 
 GRACE_S = 30.0  # s, how long a stopping server lets admitted plans finish
 
@@ -43,7 +43,7 @@ def configure_logging() -> None:
 
 def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0",
           cell: Cell | None = None, keep_debug: int = 0, max_queue: int = DEFAULT_MAX_QUEUE, token_file: str | None = None,
-          tls_cert: str | None = None, tls_key: str | None = None, precision: str = "fp32") -> None:
+          tls_cert: str | None = None, tls_key: str | None = None, precision: str = DEFAULT_PRECISION) -> None:
     """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default:
     ``Cell()``); ``precision``: the networks' number format (core/precision.py); the last ``keep_debug`` debug answers are kept for /viewer; with ``token_file``
     every route but the liveness and health checks wants its token as a bearer token; with

@@ -32,10 +32,11 @@ def scene_frames() -> dict:
     return out
 
 
-def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", "stg", "sag")) -> dict:
+def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", "stg", "sag"), precision: str | None = None) -> dict:
     """Median request time per scene and method, in two cells: the simulator's given in the
     request (table height known), and the robot base frame with no cell at all (the server's
-    default: the table estimated from the depth, the default workspace)."""
+    default: the table estimated from the depth, the default workspace). ``precision``: the
+    server started here runs with `serve --precision` (with ``url``, the answers say theirs)."""
     from scenegrasp.api.server import loopback_server
     from scenegrasp.core.geometry import invert
     from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
@@ -43,7 +44,7 @@ def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", 
 
     with contextlib.ExitStack() as stack:
         if url is None:
-            url = stack.enter_context(loopback_server())["url"]
+            url = stack.enter_context(loopback_server(extra_args=("--precision", precision) if precision else ()))["url"]
         client = PlannerClient(url, timeout_s=120)
         results = {}
         for key, frame in scene_frames().items():
@@ -66,4 +67,4 @@ def run_latency(url: str | None = None, repeats: int = 10, methods=("baseline", 
                         "grasps": len(answer.grasps), "objects": len(answer.objects),
                         **{f"{s}_ms": round(float(np.median(v)), 1) for s, v in stages.items()}}
         client.close()
-    return {"url": url, "repeats": repeats, "results": results}
+    return {"url": url, "repeats": repeats, "precision": answer.model.get("precision", "fp32"), "results": results}

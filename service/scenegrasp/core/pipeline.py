@@ -33,7 +33,7 @@ from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, rank
 from scenegrasp.core.perception import Located, locate, segment, touching_groups
-from scenegrasp.core.precision import resolve_precision
+from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 from scenegrasp.core.views import render_views
 
 METHODS = ("baseline", "stg", "sag")
@@ -124,7 +124,7 @@ class GraspPipeline:
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
                  completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
-                 precision: str = "fp32", mc_samples: int | None = None):
+                 precision: str = DEFAULT_PRECISION, mc_samples: int | None = None):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
 

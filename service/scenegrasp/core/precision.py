@@ -1,4 +1,4 @@
-"""The number format both networks run in: ``fp32`` (the default everywhere), or ``bf16`` (torch autocast: convolutions and
+"""The number format both networks run in: ``fp32`` (DEFAULT_PRECISION), or ``bf16`` (torch autocast: convolutions and
 matrix products in bfloat16, and the layers between them on their bfloat16 outputs; every result
 handed on to numpy is float32).
 
@@ -9,24 +9,26 @@ emulated and slower than fp32, so ``auto`` stays at fp32. Answers therefore depe
 machine's format by a little: bf16 keeps 8 bits of mantissa, and the grasp network's qualities
 move by about 0.001 on average (0.02 at most) against fp32.
 
-Both networks also keep weights and inputs channels-last (NHWC, NDHWC), the layout in which
-oneDNN's CPU convolutions run fastest: the FC-GQ-CNN on 8 depth bins of a 120 x 120 px image
-took 17.9 ms (fp32), 7.9 (bf16), 10.6 (fp32 channels-last) and 3.3 ms (bf16 channels-last); the
-completion network's 10 samples 17.2, 6.8 and 5.8 ms (bf16 channels-last) on this project's
-2-core Sapphire Rapids machine.
+The grasp network also keeps weights and inputs channels-last (NHWC), the layout in which
+oneDNN's CPU convolutions run fastest: on 8 depth bins of a 120 x 120 px image it took 17.9 ms
+(fp32), 7.9 (bf16), 10.6 (fp32 channels-last) and 3.3 ms (bf16 channels-last) on this project's
+2-core Sapphire Rapids machine. The completion network stays in the standard layout: its
+Monte-Carlo dropout masks are drawn in memory order, so channels-last would draw other samples
+from the same seed (and gained only 1 ms of its 10 passes, 6.8 -> 5.8 ms in bf16).
 """
 
 from __future__ import annotations
 
 import contextlib
 
-import torch
-
 PRECISIONS = ("auto", "fp32", "bf16")
+DEFAULT_PRECISION = "fp32"  # bf16 is faster and moved the benchmark's success rates (README, latency)
 
 
 def resolve_precision(precision: str, device: str) -> str:
     """``fp32`` or ``bf16`` for ``precision`` (auto, fp32, bf16) on ``device`` (cpu, cuda)."""
+    import torch
+
     if precision not in PRECISIONS:
         raise ValueError(f"precision {precision!r}: use one of {', '.join(PRECISIONS)}")
     if precision != "auto":
@@ -38,6 +40,8 @@ def resolve_precision(precision: str, device: str) -> str:
 
 def inference(device: str, precision: str):
     """The context a network's forward pass runs in: no gradients, and autocast for bf16."""
+    import torch
+
     stack = contextlib.ExitStack()
     stack.enter_context(torch.no_grad())
     if precision == "bf16":

@@ -55,8 +55,7 @@ def render_views(scene: SceneGeometry, view_set: str, rng: np.random.Generator) 
     if not scene.casts_table:
         raise ValueError("render_views needs a SceneGeometry built with cast_table=True")
     meshes, table_z = scene.meshes, scene.table_z
-    bounds = np.array([m.bounds for m in meshes])
-    lo, hi = bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)
+    lo, hi = scene.bounds[:, 0].min(axis=0), scene.bounds[:, 1].max(axis=0)
     target = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, table_z + (hi[2] - table_z) / 2])
     radius = float(np.linalg.norm(hi - lo) / 2)
     size = int(min(2 * (radius / PIXEL_SIZE + CROP / 2 + 4), MAX_VIEW_PX))

@@ -82,7 +82,6 @@ class ShapeCompleter:
 
     def __init__(self, model: str = "completion", device: str = "cpu", samples: int = SAMPLES, precision: str = "fp32"):
         self.net, self.card = network.load(model, device)
-        self.net = self.net.to(memory_format=torch.channels_last_3d)  # core/precision.py: the layout oneDNN runs fastest
         self.device, self.samples, self.name = device, samples, str(model)
         self.precision = resolve_precision(precision, device)
 

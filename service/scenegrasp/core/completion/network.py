@@ -57,9 +57,8 @@ class CompletionNet(nn.Module):
             if isinstance(m, nn.Dropout):
                 m.train()
         try:
-            batch = partial.repeat_interleave(samples, dim=0).contiguous(memory_format=torch.channels_last_3d)
-            logits = self.forward(batch)
-            return torch.sigmoid(logits.float()).view(len(partial), samples, *partial.shape[2:])
+            logits = self.forward(partial.repeat_interleave(samples, dim=0))
+            return torch.sigmoid(logits.float()).reshape(len(partial), samples, *partial.shape[2:])
         finally:
             self.eval()
 
