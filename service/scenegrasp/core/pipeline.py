@@ -118,7 +118,8 @@ class StageClock:
 class GraspPipeline:
     """Both networks and the arms' kinematics, loaded once and kept warm on ``device`` in
     ``precision`` (core/precision.py: fp32, bf16, or auto: bf16 where the hardware has it), the completion with
-    ``mc_samples`` Monte-Carlo samples (default: complete.SAMPLES); ``cell`` is the
+    ``mc_samples`` Monte-Carlo samples (default: complete.SAMPLES). Building one limits the
+    process's OpenBLAS to one thread (``_one_blas_thread``). ``cell`` is the
     cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot
     base frame and the table is estimated)."""
 
@@ -273,7 +274,8 @@ def _one_blas_thread() -> None:
     the cores from torch's threads: the completion network took 44-72 ms inside a plan against
     15 ms with OpenBLAS at one thread (median of 8 one-object STG plans, whole plan 98-121 ms
     against 62 ms). The pipeline's numpy products are small (N x 3 by 3 x 3), so one thread loses
-    nothing there; torch keeps its own threads."""
+    nothing there. torch keeps its own threads (its x86 CPU wheels use OpenMP and oneDNN / MKL,
+    not OpenBLAS; a torch built on OpenBLAS, as on aarch64, would be limited too)."""
     import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit reaches it too)
     from threadpoolctl import threadpool_limits
 
