@@ -239,6 +239,18 @@ def test_bf16_plans_the_grasps_fp32_plans():
         resolve_precision("fp16", "cpu")
 
 
+def test_mixed_precision_runs_only_the_grasp_network_in_bf16():
+    """core/precision.py: ``mixed`` puts the grasp network in bf16 and keeps the completion in fp32."""
+    if not (checkpoint.WEIGHTS_DIR / "gqcnn_top.pt").exists():
+        pytest.skip("model 'top' not shipped")
+    from scenegrasp.core.completion.complete import ShapeCompleter
+    from scenegrasp.core.grasping.policy import GraspPolicy
+
+    assert GraspPolicy("top", precision="mixed").precision == "bf16"
+    assert ShapeCompleter(precision="mixed").precision == "fp32"
+    assert (GraspPolicy("top", precision="fp32").precision, ShapeCompleter(precision="bf16").precision) == ("fp32", "bf16")
+
+
 @pytest.mark.parametrize("elevation", [27, 45])
 def test_policy_grasps_are_not_in_the_air_above_a_low_box(elevation):
     """Seen from the side, a low box's far top face lies well behind its nearest point: depths in

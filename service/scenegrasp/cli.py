@@ -348,7 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default=None, choices=["kinect", "d435", "d435-hd", *CAMERA_MODES],
                    help="the real camera's model: Kinect 360 (640x480, the default), RealSense D435 at 848x480 or 1280x720; "
                         "cell: fixed in the cell (Kinect, the default) or on the hand (D435)")
-    p.add_argument("--precision", default=DEFAULT_PRECISION, help="single, clutter, latency: the pipeline's number format (fp32, bf16, auto)")
+    p.add_argument("--precision", default=DEFAULT_PRECISION,
+                   help="single, clutter, latency: the networks' number format (fp32, bf16, mixed, auto; core/precision.py)")
     p.add_argument("--mc-samples", type=int, default=None, help="single, clutter: Monte-Carlo dropout samples of the completion "
                    "(default: the pipeline's)")
     p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
@@ -376,7 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="0.0.0.0")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--precision", default=DEFAULT_PRECISION,
-                   help="the networks' number format: fp32 (default), bf16, or auto (bf16 where the GPU or CPU computes it natively)")
+                   help="the networks' number format: fp32 (default), bf16, mixed (bf16 for the grasp network, fp32 for the "
+                        "completion), or auto (bf16 where the GPU or CPU computes it natively)")
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")
     p.add_argument("--max-queue", type=int, default=None,

@@ -1,6 +1,9 @@
-"""The number format both networks run in: ``fp32`` (DEFAULT_PRECISION), or ``bf16`` (torch autocast: convolutions and
+"""The number formats the networks run in: ``fp32`` (DEFAULT_PRECISION), ``bf16`` (torch autocast: convolutions and
 matrix products in bfloat16, and the layers between them on their bfloat16 outputs; every result
-handed on to numpy is float32).
+handed on to numpy is float32), or ``mixed``: the grasp network in bf16 and the completion network
+in fp32 (NETWORK_FORMATS). The completion's occupancy is thresholded into a mesh, and bf16 moved
+the benchmark's success rates there (README, latency); the grasp network's qualities are only
+ranked.
 
 ``auto`` picks bf16 where the hardware computes it natively: a CUDA GPU that supports it
 (Ampere and later), or a CPU with AMX tiles
@@ -21,12 +24,14 @@ from __future__ import annotations
 
 import contextlib
 
-PRECISIONS = ("auto", "fp32", "bf16")
+PRECISIONS = ("auto", "fp32", "bf16", "mixed")
 DEFAULT_PRECISION = "fp32"  # bf16 is faster and moved the benchmark's success rates (README, latency)
+NETWORK_FORMATS = {"fp32": {"grasp": "fp32", "completion": "fp32"}, "bf16": {"grasp": "bf16", "completion": "bf16"},
+                   "mixed": {"grasp": "bf16", "completion": "fp32"}}  # precision -> network -> the format it runs in
 
 
 def resolve_precision(precision: str, device: str) -> str:
-    """``fp32`` or ``bf16`` for ``precision`` (auto, fp32, bf16) on ``device`` (cpu, cuda)."""
+    """``fp32``, ``bf16`` or ``mixed`` for ``precision`` (one of PRECISIONS) on ``device`` (cpu, cuda)."""
     import torch
 
     if precision not in PRECISIONS:
@@ -38,8 +43,14 @@ def resolve_precision(precision: str, device: str) -> str:
     return "bf16" if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported() else "fp32"
 
 
+def network_format(precision: str, device: str, network: str) -> str:
+    """``fp32`` or ``bf16``: the format ``network`` (grasp, completion) runs in for ``precision`` on ``device``."""
+    return NETWORK_FORMATS[resolve_precision(precision, device)][network]
+
+
 def inference(device: str, precision: str):
-    """The context a network's forward pass runs in: no gradients, and autocast for bf16."""
+    """The context a network's forward pass runs in: no gradients, and autocast where ``precision``
+    (a network's format, network_format) is bf16."""
     import torch
 
     stack = contextlib.ExitStack()

@@ -24,7 +24,7 @@ from skimage import measure
 from scenegrasp.core.completion import network
 from scenegrasp.core.completion.voxel import Framing
 from scenegrasp.core.geometry import invert, transform_points
-from scenegrasp.core.precision import inference, resolve_precision
+from scenegrasp.core.precision import inference, network_format
 
 SAMPLES = 10
 BATCH_GRIDS = 80  # grids (objects x samples) per forward pass: about 40 MB of activations in float32
@@ -78,12 +78,13 @@ def spread_at(completion: Completion, points_world: np.ndarray, camera_pose: np.
 
 
 class ShapeCompleter:
-    """A loaded completion network kept warm on ``device``, run in ``precision`` (core/precision.py)."""
+    """A loaded completion network kept warm on ``device``, run in the completion network's format
+    for ``precision`` (core/precision.py)."""
 
     def __init__(self, model: str = "completion", device: str = "cpu", samples: int = SAMPLES, precision: str = "fp32"):
         self.net, self.card = network.load(model, device)
         self.device, self.samples, self.name = device, samples, str(model)
-        self.precision = resolve_precision(precision, device)
+        self.precision = network_format(precision, device, "completion")
 
     def complete(self, objects: list[np.ndarray], camera_pose: np.ndarray, table_z: float = 0.0) -> list[Completion]:
         """Complete each object from its observed world points (N_k, 3) seen from ``camera_pose``;

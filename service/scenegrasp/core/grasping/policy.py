@@ -45,7 +45,7 @@ from scenegrasp.core.camera import Intrinsics
 from scenegrasp.core.grasping import fcgqcnn
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.image_grasps import CROP, PIXEL_SIZE, STRIDE, bin_angles, crop_centres, fill_holes, image_grasp_poses, resample_to_metric
-from scenegrasp.core.precision import inference, resolve_precision
+from scenegrasp.core.precision import inference, network_format
 
 DEPTH_BINS = 8
 DEPTH_RANGE = 0.07  # m from the first grasp depth to the last, where the fingertips' limit allows
@@ -66,12 +66,12 @@ class PolicyResult:
 
 class GraspPolicy:
     """A loaded FC-GQ-CNN (``model``: shipped name or .pt path) kept warm on ``device``, run in
-    ``precision`` (core/precision.py)."""
+    the grasp network's format for ``precision`` (core/precision.py)."""
 
     def __init__(self, model: str = "top", device: str = "cpu", precision: str = "fp32"):
         self.net, self.card = fcgqcnn.load(model, device)
         self.net = self.net.to(memory_format=torch.channels_last)  # core/precision.py: the layout oneDNN runs fastest
-        self.device, self.precision = device, resolve_precision(precision, device)
+        self.device, self.precision = device, network_format(precision, device, "grasp")
         self.name = str(model)
 
     def plan(self, depth: np.ndarray, intr: Intrinsics, camera_pose: np.ndarray, mask: np.ndarray | None = None,
