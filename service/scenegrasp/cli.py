@@ -377,8 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="0.0.0.0")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--precision", default=DEFAULT_PRECISION,
-                   help="the networks' number format: fp32 (default), bf16, mixed (bf16 for the grasp network, fp32 for the "
-                        "completion), or auto (bf16 where the GPU or CPU computes it natively)")
+                   help="the networks' number format: auto (the default: mixed where the GPU or CPU computes bf16 natively, "
+                        "else fp32), fp32, bf16, or mixed (bf16 for the grasp network, fp32 for the completion)")
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")
     p.add_argument("--max-queue", type=int, default=None,

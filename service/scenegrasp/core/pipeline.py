@@ -117,7 +117,7 @@ class StageClock:
 
 class GraspPipeline:
     """Both networks and the arms' kinematics, loaded once and kept warm on ``device`` in
-    ``precision`` (core/precision.py: fp32, bf16, mixed: bf16 for the grasp network only, or auto), the completion with
+    ``precision`` (core/precision.py: auto, the default, is mixed where bf16 is native: the grasp network in bf16), the completion with
     ``mc_samples`` Monte-Carlo samples (default: complete.SAMPLES). Building one limits the
     process's OpenBLAS to one thread (``_one_blas_thread``). ``cell`` is the
     cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot

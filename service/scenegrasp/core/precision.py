@@ -1,16 +1,17 @@
-"""The number formats the networks run in: ``fp32`` (DEFAULT_PRECISION), ``bf16`` (torch autocast: convolutions and
+"""The number formats the networks run in: ``fp32``, ``bf16`` (torch autocast: convolutions and
 matrix products in bfloat16, and the layers between them on their bfloat16 outputs; every result
 handed on to numpy is float32), or ``mixed``: the grasp network in bf16 and the completion network
-in fp32 (NETWORK_FORMATS). The completion's occupancy is thresholded into a mesh, and bf16 moved
-the benchmark's success rates there (README, latency); the grasp network's qualities are only
-ranked.
+in fp32 (NETWORK_FORMATS). The completion's occupancy is thresholded into a mesh, and bf16 there
+moved the benchmark's success rates (Table I STG -3.5 points); the grasp network's qualities are
+only ranked, and ``mixed`` cost 0.1 (STG) and 0.3 points (SAG) on the val objects (750 trials
+each) for 14-22 % less time per plan than fp32 (README, latency).
 
-``auto`` picks bf16 where the hardware computes it natively: a CUDA GPU that supports it
-(Ampere and later), or a CPU with AMX tiles
-or AVX-512 BF16 (Intel Sapphire Rapids and later, AMD Zen 4 and later); elsewhere bf16 is
-emulated and slower than fp32, so ``auto`` stays at fp32. Answers therefore depend on the
-machine's format by a little: bf16 keeps 8 bits of mantissa, and the grasp network's qualities
-move by about 0.001 on average (0.02 at most) against fp32.
+``auto`` (DEFAULT_PRECISION) picks ``mixed`` where the hardware computes bf16 natively: a CUDA GPU
+that supports it (Ampere and later), or a CPU with AMX tiles or AVX-512 BF16 (Intel Sapphire
+Rapids and later, AMD Zen 4 and later); elsewhere bf16 is emulated and slower than fp32, so
+``auto`` is fp32 there. Answers therefore depend on the machine by a little: bf16 keeps 8 bits of
+mantissa, and the grasp network's qualities move by about 0.001 on average (0.02 at most)
+against fp32; an answer's ``model.precision`` says which format made it.
 
 The grasp network also keeps weights and inputs channels-last (NHWC), the layout in which
 oneDNN's CPU convolutions run fastest: on 8 depth bins of a 120 x 120 px image it took 17.9 ms
@@ -25,7 +26,7 @@ from __future__ import annotations
 import contextlib
 
 PRECISIONS = ("auto", "fp32", "bf16", "mixed")
-DEFAULT_PRECISION = "fp32"  # bf16 is faster and moved the benchmark's success rates (README, latency)
+DEFAULT_PRECISION = "auto"
 NETWORK_FORMATS = {"fp32": {"grasp": "fp32", "completion": "fp32"}, "bf16": {"grasp": "bf16", "completion": "bf16"},
                    "mixed": {"grasp": "bf16", "completion": "fp32"}}  # precision -> network -> the format it runs in
 
@@ -39,8 +40,10 @@ def resolve_precision(precision: str, device: str) -> str:
     if precision != "auto":
         return precision
     if device == "cuda":
-        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
-    return "bf16" if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported() else "fp32"
+        native = torch.cuda.is_bf16_supported()
+    else:
+        native = torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+    return "mixed" if native else "fp32"
 
 
 def network_format(precision: str, device: str, network: str) -> str:
