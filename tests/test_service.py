@@ -388,25 +388,32 @@ def test_a_full_queue_refuses_at_once_and_the_gauge_returns_to_zero(small_server
 
 
 def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
-    """While a SAG plan of a 6-object clutter frame runs (0.4-0.6 s), a request with a 50 ms
+    """While a SAG plan of a 6-object clutter frame runs (0.4-0.9 s), a request with a 50 ms
     timeout waits in the queue: it is answered 504 and its plan is dropped before it starts
-    (counted as cancelled or past its deadline); the same over gRPC with a short deadline; then
-    the gauge is back to zero."""
+    (counted as cancelled or past its deadline); the same over gRPC with a short deadline, behind
+    a second such plan (one slow plan need outlast only one quick request); then the gauge is back
+    to zero."""
     from scenegrasp.bench.latency import scene_frames
     from scenegrasp_client._proto import planner_pb2_grpc
 
     clutter = scene_frames()["clutter"]
-    before = _queue_metrics(small_server)
-    with ThreadPoolExecutor(2) as pool:
-        slow = pool.submit(_post, small_server, _npy(clutter.depth), _body(clutter, method="sag"))
-        time.sleep(0.05)
-        quick = _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": 0.05}))
-        assert quick.status_code == 504
+
+    def http_quick():
+        assert _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": 0.05})).status_code == 504
+
+    def grpc_quick():
         with grpc.insecure_channel(small_server["grpc"]) as channel:
             with pytest.raises(grpc.RpcError) as err:
                 planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=0.05)
             assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
-        assert slow.result().status_code == 200
+
+    before = _queue_metrics(small_server)
+    for quick in (http_quick, grpc_quick):
+        with ThreadPoolExecutor(1) as pool:
+            slow = pool.submit(_post, small_server, _npy(clutter.depth), _body(clutter, method="sag"))
+            time.sleep(0.1)  # the slow plan is admitted (and running) first
+            quick()
+            assert slow.result().status_code == 200
     time.sleep(0.5)
     after = _queue_metrics(small_server)
     dropped = sum(v - before.get(k, 0.0) for k, v in after.items() if k.startswith("scenegrasp_plans_not_run_total"))
