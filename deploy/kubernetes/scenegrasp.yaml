@@ -48,8 +48,8 @@ spec:  # no replicas: the autoscaler sets them (an apply would reset them)
       containers:
         - name: planner
           image: scenegrasp:0.1.0
-          # --precision fp32 (the default; bf16 is faster and moves success rates, README: latency)
-          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --precision, fp32, --max-queue, "8",
+          # --precision auto (the default): the grasp network in bf16 where the GPU or CPU computes it natively (README: latency)
+          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --precision, auto, --max-queue, "8",
                  --token-file, /var/run/secrets/scenegrasp/token]
           ports:
             - {name: http, containerPort: 8000}
