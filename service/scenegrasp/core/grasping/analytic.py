@@ -104,16 +104,18 @@ class SceneGeometry:
         return t, origins + directions * np.where(hit, t, 0.0)[:, None], normals
 
 
-def _hand_collision_objects() -> list[tuple[fcl.CollisionObject, np.ndarray]]:
-    """fcl shapes of the open hand swept back by STANDOFF, with their centres in the TCP frame."""
-    shapes = []
+def _swept_parts() -> list[tuple[fcl.CollisionObject, np.ndarray, np.ndarray]]:
+    """The open hand's parts (finger and palm boxes, the flange cylinder) swept back by STANDOFF:
+    (fcl object, centre (3,) and half extents (3,) of its box in the TCP frame; a cylinder's box
+    bounds it)."""
+    back = np.array([0.0, 0.0, STANDOFF / 2])
+    parts = []
     for centre, half in hand.hand_boxes(hand.MAX_OPENING):
-        size = 2 * half + np.array([0.0, 0.0, STANDOFF])
-        shapes.append((fcl.CollisionObject(fcl.Box(*size)), centre - np.array([0.0, 0.0, STANDOFF / 2])))
+        parts.append((fcl.CollisionObject(fcl.Box(*(2 * (half + back)))), centre - back, half + back))
     centre, radius, half_length = hand.flange_cylinder()
-    shapes.append((fcl.CollisionObject(fcl.Cylinder(radius, 2 * half_length + STANDOFF)),
-                   centre - np.array([0.0, 0.0, STANDOFF / 2])))
-    return shapes
+    parts.append((fcl.CollisionObject(fcl.Cylinder(radius, 2 * half_length + STANDOFF)), centre - back,
+                  np.array([radius, radius, half_length + STANDOFF / 2])))
+    return parts
 
 
 def _corners(half: np.ndarray) -> np.ndarray:
@@ -124,24 +126,21 @@ def collision_free(scene: SceneGeometry, poses: np.ndarray) -> np.ndarray:
     """(G,) True where the open hand, swept from its pre-grasp pose to ``poses`` (G, 4, 4),
     touches neither an object nor the table."""
     free = np.ones(len(poses), bool)
-    # every swept part's corners in the world (the cylinder's bounding box): the table check, and
-    # the broad phase (the parts' and meshes' axis-aligned boxes) before fcl's exact test
-    parts = [(c, h + np.array([0, 0, STANDOFF / 2])) for c, h in hand.hand_boxes(hand.MAX_OPENING)]
-    fc, fr, fh = hand.flange_cylinder()
-    parts.append((fc, np.array([fr, fr, fh + STANDOFF / 2])))
+    # every swept part's box corners in the world: the table check, and the broad phase (the
+    # parts' and meshes' axis-aligned boxes) before fcl's exact test
+    parts = _swept_parts()
     corners = []  # per part (G, 8, 3)
-    for centre, half in parts:
-        pts = centre - np.array([0, 0, STANDOFF / 2]) + _corners(half)  # (8, 3) in TCP frame
+    for _, centre, half in parts:
+        pts = centre + _corners(half)  # (8, 3) in TCP frame
         corners.append(np.einsum("gij,kj->gki", poses[:, :3, :3], pts) + poses[:, None, :3, 3])
         free &= corners[-1][:, :, 2].min(axis=1) > scene.table_z + 0.002
     box_lo, box_hi = np.stack([c.min(axis=1) for c in corners]), np.stack([c.max(axis=1) for c in corners])  # (P, G, 3)
     near = (np.all(scene.bounds[:, 0] <= box_hi[:, :, None], axis=-1)
             & np.all(scene.bounds[:, 1] >= box_lo[:, :, None], axis=-1))  # (P, G, M) part g may touch mesh m
-    shapes = _hand_collision_objects()  # the same parts, in the same order
     request = fcl.CollisionRequest()
     for g in np.flatnonzero(free & near.any(axis=(0, 2))):
         rot, t = poses[g, :3, :3], poses[g, :3, 3]
-        for part, (obj, centre) in enumerate(shapes):
+        for part, (obj, centre, _) in enumerate(parts):
             meshes = np.flatnonzero(near[part, g])
             if not len(meshes):
                 continue
