@@ -402,18 +402,21 @@ def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
         assert _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": 0.05})).status_code == 504
 
     def grpc_quick():
-        with grpc.insecure_channel(small_server["grpc"]) as channel:
-            with pytest.raises(grpc.RpcError) as err:
-                planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=0.05)
-            assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+        with pytest.raises(grpc.RpcError) as err:
+            planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=0.05)
+        assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
 
     before = _queue_metrics(small_server)
-    for quick in (http_quick, grpc_quick):
-        with ThreadPoolExecutor(1) as pool:
-            slow = pool.submit(_post, small_server, _npy(clutter.depth), _body(clutter, method="sag"))
-            time.sleep(0.1)  # the slow plan is admitted (and running) first
-            quick()
-            assert slow.result().status_code == 200
+    with grpc.insecure_channel(small_server["grpc"]) as channel:
+        # connected beforehand: a connection made inside the 50 ms can use them up before the
+        # request reaches the server, which then never sees (or counts) it
+        grpc.channel_ready_future(channel).result(timeout=10)
+        for quick in (http_quick, grpc_quick):
+            with ThreadPoolExecutor(1) as pool:
+                slow = pool.submit(_post, small_server, _npy(clutter.depth), _body(clutter, method="sag"))
+                time.sleep(0.1)  # the slow plan is admitted (and running) first
+                quick()
+                assert slow.result().status_code == 200
     time.sleep(0.5)
     after = _queue_metrics(small_server)
     dropped = sum(v - before.get(k, 0.0) for k, v in after.items() if k.startswith("scenegrasp_plans_not_run_total"))
