@@ -387,40 +387,55 @@ def test_a_full_queue_refuses_at_once_and_the_gauge_returns_to_zero(small_server
     assert _queue_metrics(small_server)["scenegrasp_queue_depth"] == 0
 
 
+def _wait_until_queued(server, plans: int, timeout_s: float = 10.0) -> None:
+    """Wait until the server's queue gauge counts ``plans`` admitted plans."""
+    end = time.monotonic() + timeout_s
+    while _queue_metrics(server)["scenegrasp_queue_depth"] < plans:
+        assert time.monotonic() < end, f"fewer than {plans} plans admitted after {timeout_s} s"
+        time.sleep(0.01)
+
+
 def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
-    """While a SAG plan of a 6-object clutter frame runs (0.4-0.9 s), a request with a 50 ms
-    timeout waits in the queue: it is answered 504 and its plan is dropped before it starts
-    (counted as cancelled or past its deadline); the same over gRPC with a short deadline, behind
-    a second such plan (one slow plan need outlast only one quick request); then the gauge is back
-    to zero."""
+    """While a SAG plan of a 6-object clutter frame runs, a request whose timeout is a quarter of
+    such a plan (measured first, so that it holds on a fast or a slow machine) waits in the queue:
+    it is answered 504 and its plan is dropped before it starts (counted as cancelled or past its
+    deadline); the same over gRPC with that deadline, behind a second such plan; then the gauge is
+    back to zero."""
     from scenegrasp.bench.latency import scene_frames
     from scenegrasp_client._proto import planner_pb2_grpc
 
     clutter = scene_frames()["clutter"]
 
+    def slow_plan():
+        return _post(small_server, _npy(clutter.depth), _body(clutter, method="sag"))
+
+    t0 = time.perf_counter()
+    assert slow_plan().status_code == 200
+    quick_timeout_s = max(0.05, (time.perf_counter() - t0) / 4)
+
     def http_quick():
-        assert _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": 0.05})).status_code == 504
+        assert _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": quick_timeout_s})).status_code == 504
 
     def grpc_quick():
         with pytest.raises(grpc.RpcError) as err:
-            planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=0.05)
+            planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame), timeout=quick_timeout_s)
         assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
 
-    before = _queue_metrics(small_server)
+    def not_run() -> float:
+        return sum(v for k, v in _queue_metrics(small_server).items() if k.startswith("scenegrasp_plans_not_run_total"))
+
     with grpc.insecure_channel(small_server["grpc"]) as channel:
-        # connected beforehand: a connection made inside the 50 ms can use them up before the
-        # request reaches the server, which then never sees (or counts) it
-        grpc.channel_ready_future(channel).result(timeout=10)
+        grpc.channel_ready_future(channel).result(timeout=10)  # connected before the short deadline starts
         for quick in (http_quick, grpc_quick):
+            before = not_run()
             with ThreadPoolExecutor(1) as pool:
-                slow = pool.submit(_post, small_server, _npy(clutter.depth), _body(clutter, method="sag"))
-                time.sleep(0.1)  # the slow plan is admitted (and running) first
+                slow = pool.submit(slow_plan)
+                _wait_until_queued(small_server, 1)  # the slow plan is admitted (and running) first
                 quick()
                 assert slow.result().status_code == 200
-    time.sleep(0.5)
-    after = _queue_metrics(small_server)
-    dropped = sum(v - before.get(k, 0.0) for k, v in after.items() if k.startswith("scenegrasp_plans_not_run_total"))
-    assert dropped >= 2 and after["scenegrasp_queue_depth"] == 0, after
+            time.sleep(0.3)  # the dropped plan's done callback has run
+            assert not_run() == before + 1, (quick.__name__, quick_timeout_s, _queue_metrics(small_server))
+    assert _queue_metrics(small_server)["scenegrasp_queue_depth"] == 0
 
 
 def test_the_client_surfaces_a_full_queue_with_its_retry_time(small_server, frame):
