@@ -59,7 +59,8 @@ def test_mc_dropout_samples_differ_while_their_mean_is_stable():
     torch.manual_seed(0)
     net = network.CompletionNet(width=0.5, fc=64)
     x = (torch.rand(1, 1, GRID, GRID, GRID) > 0.9).float()
-    a, b = net.mc_samples(x, 16)[0], net.mc_samples(x, 16)[0]
+    masks = torch.Generator().manual_seed(0)
+    a, b = net.mc_samples(x, 16, masks)[0], net.mc_samples(x, 16, masks)[0]
     assert a.shape == (16, GRID, GRID, GRID)
     spread = (a[0] - a[1]).abs().mean()
     assert spread > 1e-4  # dropout is active: samples differ
@@ -75,11 +76,33 @@ def test_a_batch_of_grids_gives_each_grid_its_own_samples():
     torch.manual_seed(0)
     net = network.CompletionNet(width=0.5, fc=64, dropout=0.0)
     grids = (torch.rand(3, 1, GRID, GRID, GRID) > 0.9).float()
-    batch = net.mc_samples(grids, 4)
+    masks = torch.Generator().manual_seed(0)
+    batch = net.mc_samples(grids, 4, masks)
     assert batch.shape == (3, 4, GRID, GRID, GRID) and batch.dtype == torch.float32
     for b in range(3):
-        alone = net.mc_samples(grids[b:b + 1], 1)[0, 0]
+        alone = net.mc_samples(grids[b:b + 1], 1, masks)[0, 0]
         assert torch.allclose(batch[b], alone.expand(4, -1, -1, -1), atol=1e-5)
+
+
+def test_mc_masks_are_nn_dropouts_grid_by_grid_in_any_batch():
+    """A generator seeded with s gives each grid the samples that torch.manual_seed(s) and
+    nn.Dropout in training mode give running the grids one after the other (T passes each),
+    whether the grids run in one batch or one at a time; torch's global generator is left alone."""
+    torch.manual_seed(0)
+    net = network.CompletionNet(width=0.5, fc=64)
+    grids = (torch.rand(3, 1, GRID, GRID, GRID) > 0.9).float()
+    state = torch.get_rng_state()
+    together = net.mc_samples(grids, 4, torch.Generator().manual_seed(7))
+    masks = torch.Generator().manual_seed(7)
+    apart = torch.cat([net.mc_samples(grids[b:b + 1], 4, masks) for b in range(3)])
+    assert torch.equal(torch.get_rng_state(), state) and not net.training
+    torch.manual_seed(7)
+    net.train()  # no normalisation layers: training mode only switches the dropout on
+    with torch.no_grad():
+        reference = torch.stack([torch.sigmoid(net(grids[b:b + 1].expand(4, -1, -1, -1, -1)))[:, 0] for b in range(3)])
+    net.eval()
+    assert (reference[:, 0] - reference[:, 1]).abs().max() > 1e-3  # the passes differ: dropout was on
+    assert torch.allclose(together, reference, atol=1e-5) and torch.allclose(apart, reference, atol=1e-5)
 
 
 def test_occupancy_mesh_is_a_closed_surface_in_the_world():

@@ -208,7 +208,9 @@ def test_plan_seeds_itself_and_leaves_its_answer_alone():
     first = pipeline.plan(frame, "stg", max_grasps=5, seed=3)
     torch.manual_seed(2)
     torch.rand(100)
+    state = torch.get_rng_state()
     second = pipeline.plan(frame, "stg", max_grasps=5, seed=3)
+    assert torch.equal(torch.get_rng_state(), state)  # nor does a plan move it
     assert first.grasps and [g.to_dict() for g in first.grasps] == [g.to_dict() for g in second.grasps]
     assert len(first.objects) == 1 and first.objects[0].point_count > 1000
     with pytest.raises(dataclasses.FrozenInstanceError):

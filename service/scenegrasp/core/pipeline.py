@@ -152,17 +152,14 @@ class GraspPipeline:
              sag_network: str = "all", cell: Cell | None = None, debug: bool = False) -> PlanResult:
         """Ranked grasps in the world frame for ``frame`` by ``method`` (baseline, stg or sag) in
         ``cell`` (default: the frame's own, else the pipeline's). ``seed`` seeds the views' noise and the Monte-Carlo
-        dropout (torch's global generator): same frame and seed, same answer. With ``debug``, the
-        result's ``debug_glb`` is the scene the planner saw (core/debug_scene.py). PlanInputError
-        (core/cell.py) when the frame cannot be placed in the cell."""
-        import torch
-
+        dropout masks (generators of the plan's own, not torch's global one): same frame and seed,
+        same answer. With ``debug``, the result's ``debug_glb`` is the scene the planner saw
+        (core/debug_scene.py). PlanInputError (core/cell.py) when the frame cannot be placed in the cell."""
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
         if method != "baseline" and self.completer is None:
             raise FileNotFoundError(f"method {method!r} needs the completion network's weights ({self.completion_model!r})")
         cell = cell or frame.cell or self.cell
-        torch.manual_seed(seed)
         clock = StageClock()
         located = locate(frame, cell)
         to_cell = invert(located.cell_pose)
@@ -185,7 +182,7 @@ class GraspPipeline:
             clock.lap("grasp")
             scene, centres = None, None
         else:
-            completions = self._complete(points, regions, frame.camera_pose)
+            completions = self._complete(points, regions, frame.camera_pose, seed)
             meshes = {k: c.mesh for k, c in completions.items()}
             clock.lap("complete")
             objects = [_found(k + 1, points[r], located.cell_pose, meshes.get(k + 1)) for k, r in enumerate(regions)]
@@ -224,10 +221,10 @@ class GraspPipeline:
         result = self.policies["top"].plan(frame.depth, frame.intrinsics, frame.camera_pose, mask, top_k=50, view="input")
         return [g for g in result.grasps if g.pose[2, 2] <= MAX_APPROACH_UP]
 
-    def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray) -> dict[int, Completion]:
+    def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray, seed: int) -> dict[int, Completion]:
         """The completion (its mesh in the cell frame) of each region by object id (1-based);
         regions whose completion leaves nothing above the table are missing."""
-        completed = self.completer.complete([points[r] for r in regions], camera_pose)
+        completed = self.completer.complete([points[r] for r in regions], camera_pose, seed=seed)
         return {k + 1: c for k, c in enumerate(completed) if c.mesh is not None}
 
     def _grasp_completed_scene(self, meshes: dict, method: str, sag_network: str, seed: int,

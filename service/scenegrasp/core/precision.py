@@ -16,9 +16,8 @@ against fp32; an answer's ``model.precision`` says which format made it.
 The grasp network also keeps weights and inputs channels-last (NHWC), the layout in which
 oneDNN's CPU convolutions run fastest: on 8 depth bins of a 120 x 120 px image it took 17.9 ms
 (fp32), 7.9 (bf16), 10.6 (fp32 channels-last) and 3.3 ms (bf16 channels-last) on this project's
-2-core Sapphire Rapids machine. The completion network stays in the standard layout: its
-Monte-Carlo dropout masks are drawn in memory order, so channels-last would draw other samples
-from the same seed (and gained only 1 ms of its 10 passes, 6.8 -> 5.8 ms in bf16).
+2-core Sapphire Rapids machine. The completion network stays in the standard layout:
+channels-last gained only 1 ms of its 10 passes (6.8 -> 5.8 ms in bf16).
 """
 
 from __future__ import annotations

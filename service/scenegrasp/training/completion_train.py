@@ -198,7 +198,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
     summary = generate(config, data_dir, workers)
     data = load_pairs(data_dir)
     rng = np.random.default_rng(config.seed)
-    torch.manual_seed(config.seed)  # the Monte-Carlo dropout masks
+    masks = torch.Generator().manual_seed(config.seed)  # the Monte-Carlo dropout masks
     methods = ("network", "observed", "baseline")
     rows = {m: {"iou": [], "chamfer_mm": []} for m in methods}
     per_object: dict[str, dict] = {}
@@ -214,7 +214,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             cam = data["camera_poses"][i]
             observed = unpack(data["inputs"][i:i + 1], model.grid)[0]
             target = unpack(data["targets"][i:i + 1], model.grid)[0]
-            mean = model.mc_samples(torch.from_numpy(observed.astype(np.float32))[None, None], samples)[0].mean(dim=0).numpy()
+            mean = model.mc_samples(torch.from_numpy(observed.astype(np.float32))[None, None], samples, masks)[0].mean(dim=0).numpy()
             pred = mean >= 0.5
             gt_mesh = obj.mesh.copy()
             gt_mesh.apply_transform(data["object_poses"][i])

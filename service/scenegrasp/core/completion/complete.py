@@ -86,10 +86,12 @@ class ShapeCompleter:
         self.device, self.samples, self.name = device, samples, str(model)
         self.precision = network_format(precision, device, "completion")
 
-    def complete(self, objects: list[np.ndarray], camera_pose: np.ndarray, table_z: float = 0.0) -> list[Completion]:
+    def complete(self, objects: list[np.ndarray], camera_pose: np.ndarray, table_z: float = 0.0,
+                 seed: int = 0) -> list[Completion]:
         """Complete each object from its observed world points (N_k, 3) seen from ``camera_pose``;
         the network runs over all of them in batches of BATCH_GRIDS grids (timings: each object's
-        share of those calls)."""
+        share of those calls). ``seed`` seeds the Monte-Carlo dropout masks (network.mc_samples:
+        the same objects and seed give the same samples in any batching)."""
         if not objects:
             return []
         t0 = time.perf_counter()
@@ -101,9 +103,9 @@ class ShapeCompleter:
             grids.append(framings[-1].occupancy(points_cam))
         x = torch.from_numpy(np.stack(grids).astype(np.float32))[:, None].to(self.device)
         t1 = time.perf_counter()
-        step = max(1, BATCH_GRIDS // self.samples)
+        step, masks = max(1, BATCH_GRIDS // self.samples), torch.Generator().manual_seed(seed)
         with inference(self.device, self.precision):
-            probs = np.concatenate([self.net.mc_samples(x[k:k + step], self.samples).cpu().numpy()
+            probs = np.concatenate([self.net.mc_samples(x[k:k + step], self.samples, masks).cpu().numpy()
                                     for k in range(0, len(x), step)])  # (B, T, G, G, G)
         t2 = time.perf_counter()
         out = []

@@ -6,8 +6,11 @@ Encoder: three Conv3d (kernel 4, stride 2, padding 1) G -> G/2 -> G/4 -> G/8 wit
 channels (C = 16 x ``width``); a fully connected bottleneck (FC units) with dropout; decoder:
 three ConvTranspose3d back to G, each fed the matching encoder output (U-Net skips). Dropout
 (DROPOUT) follows the deepest encoder layer, both bottleneck layers and the first decoder layer.
-There is no normalisation layer, so Monte-Carlo dropout needs only the dropout modules in
-training mode (``mc_samples``).
+There is no normalisation layer, so Monte-Carlo dropout needs only masks on the dropout layers
+(``mc_samples``). They are drawn from the caller's generator, grid by grid and layer by layer in
+forward order, as torch's nn.Dropout would draw them running each grid's T passes alone: a grid's
+samples do not depend on the batch it runs in, the device, the memory layout or the number
+format, and plans running at once share no generator and no module state.
 """
 
 from __future__ import annotations
@@ -38,30 +41,45 @@ class CompletionNet(nn.Module):
         self.dec2 = nn.Sequential(nn.ConvTranspose3d(2 * c2, c1, 4, 2, 1), nn.ReLU(inplace=True))
         self.dec1 = nn.ConvTranspose3d(2 * c1, 1, 4, 2, 1)
 
-    def forward(self, partial: torch.Tensor) -> torch.Tensor:
-        """(B, 1, G, G, G) occupancy in {0, 1} -> (B, 1, G, G, G) logits."""
+    def forward(self, partial: torch.Tensor, masks: list[torch.Tensor] | None = None) -> torch.Tensor:
+        """(B, 1, G, G, G) occupancy in {0, 1} -> (B, 1, G, G, G) logits. ``masks``: one per
+        dropout layer in forward order, of its input's shape, 0 or 1 / (1 - p), multiplied in
+        instead of what the layer itself would do (mc_samples)."""
+        drawn = iter(masks) if masks is not None else None
         e1 = self.enc1(partial)
         e2 = self.enc2(e1)
-        e3 = self.enc3(e2)
-        b = self.bottleneck(e3).view(-1, *self._bottom)
-        d3 = self.dec3(torch.cat([b, e3], 1))
+        e3 = _through(self.enc3, e2, drawn)
+        b = _through(self.bottleneck, e3, drawn).view(-1, *self._bottom)
+        d3 = _through(self.dec3, torch.cat([b, e3], 1), drawn)
         d2 = self.dec2(torch.cat([d3, e2], 1))
         return self.dec1(torch.cat([d2, e1], 1))
 
-    @torch.no_grad()
-    def mc_samples(self, partial: torch.Tensor, samples: int) -> torch.Tensor:
-        """(B, T, G, G, G) float32 occupancy probabilities of T Monte-Carlo dropout passes over
-        each of B grids (B, 1, G, G, G), all in one batch of B x T."""
-        self.eval()
-        for m in self.modules():
-            if isinstance(m, nn.Dropout):
-                m.train()
-        try:
-            logits = self.forward(partial.repeat_interleave(samples, dim=0))
-            return torch.sigmoid(logits.float()).reshape(len(partial), samples, *partial.shape[2:])
-        finally:
-            self.eval()
+    def _dropout_shapes(self) -> list[tuple[int, ...]]:
+        """The input shape of each dropout layer for one grid, in forward order."""
+        c3, g8 = self._bottom[0], self._bottom[1:]
+        return [self._bottom, (self.fc,), (c3 * g8[0] * g8[1] * g8[2],), (self.dec3[0].out_channels, *(2 * g for g in g8))]
 
+    @torch.no_grad()
+    def mc_samples(self, partial: torch.Tensor, samples: int, generator: torch.Generator) -> torch.Tensor:
+        """(B, T, G, G, G) float32 occupancy probabilities of T Monte-Carlo dropout passes over
+        each of B grids (B, 1, G, G, G), all in one batch of B x T. The masks come from
+        ``generator`` (a CPU torch.Generator) grid by grid: seeded with s, it gives each grid what
+        torch.manual_seed(s) and nn.Dropout in training mode give running the grids one after
+        the other, T passes each. The network stays in eval mode."""
+        keep = 1.0 - self.enc3[-1].p
+        per_grid = [[torch.empty(samples, *shape).bernoulli_(keep, generator=generator).div_(keep)
+                     for shape in self._dropout_shapes()] for _ in range(len(partial))]
+        masks = [torch.cat(layer).to(partial.device) for layer in zip(*per_grid)]
+        self.eval()
+        logits = self.forward(partial.repeat_interleave(samples, dim=0), masks)
+        return torch.sigmoid(logits.float()).reshape(len(partial), samples, *partial.shape[2:])
+
+
+def _through(block: nn.Sequential, x: torch.Tensor, masks) -> torch.Tensor:
+    """``block`` applied to ``x``, its dropout layer replaced by the next of ``masks`` (an iterator) if given."""
+    for layer in block:
+        x = x * next(masks).to(x.dtype) if masks is not None and isinstance(layer, nn.Dropout) else layer(x)
+    return x
 
 def save(model: CompletionNet, path: Path, card: dict) -> None:
     checkpoint.save(model, path, {"width": model.width, "grid": model.grid, "fc": model.fc} | card)
