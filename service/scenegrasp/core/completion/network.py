@@ -41,18 +41,33 @@ class CompletionNet(nn.Module):
         self.dec2 = nn.Sequential(nn.ConvTranspose3d(2 * c2, c1, 4, 2, 1), nn.ReLU(inplace=True))
         self.dec1 = nn.ConvTranspose3d(2 * c1, 1, 4, 2, 1)
 
-    def forward(self, partial: torch.Tensor, masks: list[torch.Tensor] | None = None) -> torch.Tensor:
-        """(B, 1, G, G, G) occupancy in {0, 1} -> (B, 1, G, G, G) logits. ``masks``: one per
-        dropout layer in forward order, of its input's shape, 0 or 1 / (1 - p), multiplied in
-        instead of what the layer itself would do (mc_samples)."""
+    def forward(self, partial: torch.Tensor, masks: list[torch.Tensor] | None = None, samples: int = 1) -> torch.Tensor:
+        """(B, 1, G, G, G) occupancy in {0, 1} -> (B x samples, 1, G, G, G) logits, grid b's passes
+        in rows b x samples to (b + 1) x samples - 1. The encoder runs once per grid: nothing before
+        the first dropout differs between passes. ``masks``: one per dropout layer in forward
+        order, of its input's shape, 0 or 1 / (1 - p), multiplied in instead of what the layer
+        itself would do (mc_samples)."""
         drawn = iter(masks) if masks is not None else None
         e1 = self.enc1(partial)
         e2 = self.enc2(e1)
-        e3 = _through(self.enc3, e2, drawn)
+        e3 = self.enc3[:-1](e2)  # up to its dropout
+        if samples > 1:
+            e1, e2, e3 = (t.repeat_interleave(samples, dim=0) for t in (e1, e2, e3))
+        e3 = _through(self.enc3[-1:], e3, drawn)
         b = _through(self.bottleneck, e3, drawn).view(-1, *self._bottom)
         d3 = _through(self.dec3, torch.cat([b, e3], 1), drawn)
         d2 = self.dec2(torch.cat([d3, e2], 1))
-        return self.dec1(torch.cat([d2, e1], 1))
+        return self._last_layer(torch.cat([d2, e1], 1))
+
+    def _last_layer(self, x: torch.Tensor) -> torch.Tensor:
+        """dec1 (one output channel). On the CPU in float32 it runs ATen's own transposed
+        convolution: oneDNN's, which nn.ConvTranspose3d picks there, took 82 ms against 24 ms on
+        60 grids of 32 x 16^3 (the same logits to 3e-6) on this project's 2-core machine; for the
+        other layers oneDNN is the faster one."""
+        if x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu"):
+            d = self.dec1
+            return torch.ops.aten.slow_conv_transpose3d(x, d.weight, d.kernel_size, d.bias, d.stride, d.padding)
+        return self.dec1(x)
 
     def _dropout_shapes(self) -> list[tuple[int, ...]]:
         """The input shape of each dropout layer for one grid, in forward order."""
@@ -62,16 +77,17 @@ class CompletionNet(nn.Module):
     @torch.no_grad()
     def mc_samples(self, partial: torch.Tensor, samples: int, generator: torch.Generator) -> torch.Tensor:
         """(B, T, G, G, G) float32 occupancy probabilities of T Monte-Carlo dropout passes over
-        each of B grids (B, 1, G, G, G), all in one batch of B x T. The masks come from
-        ``generator`` (a CPU torch.Generator) grid by grid: seeded with s, it gives each grid what
-        torch.manual_seed(s) and nn.Dropout in training mode give running the grids one after
-        the other, T passes each. The network stays in eval mode."""
+        each of B grids (B, 1, G, G, G): the encoder over the B grids, the layers after it in one
+        batch of B x T. The masks come from ``generator`` (a CPU torch.Generator) grid by grid:
+        seeded with s, it gives each grid what torch.manual_seed(s) and nn.Dropout in training
+        mode give running the grids one after the other, T passes each. The network stays in
+        eval mode."""
         keep = 1.0 - self.enc3[-1].p
         per_grid = [[torch.empty(samples, *shape).bernoulli_(keep, generator=generator).div_(keep)
                      for shape in self._dropout_shapes()] for _ in range(len(partial))]
         masks = [torch.cat(layer).to(partial.device) for layer in zip(*per_grid)]
         self.eval()
-        logits = self.forward(partial.repeat_interleave(samples, dim=0), masks)
+        logits = self.forward(partial, masks, samples)
         return torch.sigmoid(logits.float()).reshape(len(partial), samples, *partial.shape[2:])
 
 
@@ -80,6 +96,7 @@ def _through(block: nn.Sequential, x: torch.Tensor, masks) -> torch.Tensor:
     for layer in block:
         x = x * next(masks).to(x.dtype) if masks is not None and isinstance(layer, nn.Dropout) else layer(x)
     return x
+
 
 def save(model: CompletionNet, path: Path, card: dict) -> None:
     checkpoint.save(model, path, {"width": model.width, "grid": model.grid, "fc": model.fc} | card)
