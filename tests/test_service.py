@@ -289,6 +289,8 @@ def test_grpc_bad_input_and_deadline(server, frame):
 
 
 def test_concurrent_requests_answer_as_sequential_ones(server, frame):
+    """Four clients at once against the server's two workers (two plans run at the same time,
+    sharing the warm pipeline) get the answers of the same requests sent one at a time."""
     cases = [dict(method="stg", options={"seed": s}) for s in (1, 2)] + [dict(method="baseline", options={"seed": 3}),
                                                                           dict(method="sag", options={"seed": 4})]
     sequential = [_post(server, _npy(frame.depth), _body(frame, **c)).json()["grasps"] for c in cases]
@@ -352,10 +354,10 @@ def test_client_sends_a_cell_over_both_transports(server, frame):
 
 @pytest.fixture(scope="module")
 def small_server(tmp_path_factory):
-    """A server that admits two plans at a time."""
+    """A server that admits two plans at a time and runs one at a time (so that a plan waits)."""
     cell_file = tmp_path_factory.mktemp("cell") / "sim_cell.json"
     cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
-    with loopback_server(timeout_s=180, cell_file=str(cell_file), max_queue=2) as running:
+    with loopback_server(timeout_s=180, cell_file=str(cell_file), max_queue=2, extra_args=("--workers", "1")) as running:
         yield running
 
 

@@ -99,7 +99,7 @@ def cmd_bench(args) -> int:
             raise ValueError("bench load needs --out")
         clients = [int(c) for c in (args.clients or "1,2,4,8,16").split(",")]
         print(json.dumps(run_load(clients, args.duration, methods, Path(args.out), args.rate, args.url, args.max_queue,
-                                  tuple(args.frames.split(","))), indent=1))
+                                  tuple(args.frames.split(",")), args.workers), indent=1))
         return 0
     if args.protocol == "latency":
         from scenegrasp.bench.latency import run_latency
@@ -235,7 +235,7 @@ def cmd_serve(args) -> int:
     from scenegrasp.api.schemas import read_cell_file
     from scenegrasp.api.server import serve
 
-    limits = {"max_queue": args.max_queue} if args.max_queue else {}  # else the service's DEFAULT_MAX_QUEUE
+    limits = {k: v for k, v in (("max_queue", args.max_queue), ("workers", args.workers)) if v}  # else the service's defaults
     serve(args.http_port, args.grpc_port, args.device, args.host, read_cell_file(args.cell) if args.cell else None, args.keep_debug,
           token_file=args.token_file, tls_cert=args.tls_cert, tls_key=args.tls_key, precision=args.precision, **limits)
     return 0
@@ -334,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", default="single", help="load: the frames sent in turn, comma-separated: single (one object), "
                    "clutter (6 objects)")
     p.add_argument("--max-queue", type=int, default=None, help="load: --max-queue of the server started here")
+    p.add_argument("--workers", type=int, default=None, help="load: --workers of the server started here")
     p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top")
     p.add_argument("--objects", help="object SPEC")
     p.add_argument("--angles", type=_floats, default=None,
@@ -382,7 +383,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cell", help="JSON file of the cell requests that name none are planned in (the request's `cell`; "
                                   "default: the world is the robot base frame, the table estimated)")
     p.add_argument("--max-queue", type=int, default=None,
-                   help="plans that may wait for or run on the worker (default 8); one more is refused at once (429, RESOURCE_EXHAUSTED)")
+                   help="plans that may wait for or run on the workers (default 8); one more is refused at once (429, RESOURCE_EXHAUSTED)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="plans run at once (default 2: one plan's network stages overlap another's single-threaded ones)")
     p.add_argument("--token-file", help="a file holding a token: every route but /healthz and gRPC health wants 'Bearer TOKEN'")
     p.add_argument("--tls-cert", help="PEM certificate chain: serve gRPC over TLS (with --tls-key)")
     p.add_argument("--tls-key", help="PEM private key of --tls-cert")

@@ -26,7 +26,7 @@ import uvicorn
 
 from scenegrasp.api.grpc_server import SERVICE_NAME, start_grpc
 from scenegrasp.api.http import create_app
-from scenegrasp.api.service import DEFAULT_MAX_QUEUE, JsonFormatter, PlannerService
+from scenegrasp.api.service import DEFAULT_MAX_QUEUE, DEFAULT_WORKERS, JsonFormatter, PlannerService
 from scenegrasp.core.cell import Cell
 from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 
@@ -43,9 +43,11 @@ def configure_logging() -> None:
 
 def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", host: str = "0.0.0.0",
           cell: Cell | None = None, keep_debug: int = 0, max_queue: int = DEFAULT_MAX_QUEUE, token_file: str | None = None,
-          tls_cert: str | None = None, tls_key: str | None = None, precision: str = DEFAULT_PRECISION) -> None:
+          tls_cert: str | None = None, tls_key: str | None = None, precision: str = DEFAULT_PRECISION,
+          workers: int = DEFAULT_WORKERS) -> None:
     """Serve until SIGINT / SIGTERM; ``cell`` is the cell of requests that name none (default:
-    ``Cell()``); ``precision``: the networks' number format (core/precision.py); the last ``keep_debug`` debug answers are kept for /viewer; with ``token_file``
+    ``Cell()``); ``precision``: the networks' number format (core/precision.py); ``workers``:
+    plans run at once; the last ``keep_debug`` debug answers are kept for /viewer; with ``token_file``
     every route but the liveness and health checks wants its token as a bearer token; with
     ``tls_cert`` and ``tls_key`` (PEM files) gRPC is served over TLS."""
     from grpc_health.v1 import health_pb2
@@ -59,7 +61,7 @@ def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", h
     if bool(tls_cert) != bool(tls_key):
         raise ValueError("--tls-cert and --tls-key go together")
     resolve_precision(precision, "cpu")  # a bad --precision is refused before anything starts
-    service = PlannerService(device, keep_debug=keep_debug, max_queue=max_queue, cell=cell, precision=precision)
+    service = PlannerService(device, keep_debug=keep_debug, max_queue=max_queue, workers=workers, cell=cell, precision=precision)
     grpc_server, health_servicer = start_grpc(service, grpc_port, "[::]" if host in ("0.0.0.0", "::") else host, token, tls)
 
     def mark_serving() -> None:

@@ -1,19 +1,21 @@
-"""What both front doors share: the warm pipeline, one inference worker, admission, readiness
-and metrics.
+"""What both front doors share: the warm pipeline, its worker threads, admission, readiness and
+metrics.
 
-Admission: at most ``max_queue`` plans wait for or run on the worker; one more is refused at
+Admission: at most ``max_queue`` plans wait for or run on the workers; one more is refused at
 once (errors.Overloaded: 429 with Retry-After, RESOURCE_EXHAUSTED), rather than queued to time
 out. A plan whose deadline (the gRPC deadline, or ``options.timeout_s``) has passed when the
 worker reaches it is not run, nor one whose caller has gone (the front doors cancel its future:
 a closed HTTP connection, a cancelled or expired RPC). The queue gauge counts the plans admitted
 and not yet done, decremented by the future's done callback, which runs on every path.
 
-The pipeline runs on one worker thread: the warm models (torch, open3d and fcl scenes) are not
-meant to be driven from several threads at once, and two CPU-bound plans in parallel on two
-cores only slow each other down. Requests queue for it; neither the asyncio event loop nor the
-gRPC threads ever run a plan themselves. Each answer depends only on its request (the request's
-seed seeds the views' noise and torch's Monte-Carlo dropout), so concurrent requests get the
-answers sequential ones would.
+Plans run on ``workers`` threads (DEFAULT_WORKERS), sharing the warm pipeline; neither the
+asyncio event loop nor the gRPC threads ever run a plan themselves. Two at a time overlap one
+plan's network stages (torch on every core) with another's single-threaded ones (filter,
+segmentation, ray casting, ranking): on two CPU cores that took 26-40 % more plans per second than
+one at a time, with the same answers (README, "Under load"). A plan keeps all its state to itself
+(open3d and fcl scenes are built per plan, the Monte-Carlo dropout masks and the views' noise come
+from generators seeded by the request), so each answer depends only on its request, however
+many run at once.
 """
 
 from __future__ import annotations
@@ -54,17 +56,19 @@ def resolve_device(device: str) -> str:
 
 
 DEFAULT_MAX_QUEUE = 8  # plans waiting or running: 2-3 s of work for one-object plans on two cores
+DEFAULT_WORKERS = 2  # plans run at once (see above)
 QUEUE_METRIC = "scenegrasp_queue_depth"  # the gauge of those plans (bench load samples it, an autoscaler reads it)
 
 
 class PlannerService:
     """``keep_debug``: how many of the last answers that asked for debug the viewer can show (0:
-    none kept); ``max_queue``: how many plans may wait for or run on the worker."""
+    none kept); ``max_queue``: how many plans may wait for or run on the workers; ``workers``:
+    how many plans run at once."""
 
     def __init__(self, device: str = "auto", load: bool = True, keep_debug: int = 0, max_queue: int = DEFAULT_MAX_QUEUE,
-                 **pipeline_kwargs):
+                 workers: int = DEFAULT_WORKERS, **pipeline_kwargs):
         self.device = resolve_device(device)
-        self.max_queue = max(1, max_queue)
+        self.max_queue, self.workers = max(1, max_queue), max(1, workers)
         self._admitted = 0  # plans admitted and not yet done (the queue gauge), under _lock
         self._lock = threading.Lock()
         self._plan_seconds = 0.3  # running mean of a plan's duration, for Retry-After
@@ -73,14 +77,14 @@ class PlannerService:
         self.pipeline = None
         self.ready = threading.Event()
         self.load_error: str | None = None
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="planner")
+        self._worker = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="planner")
         self.registry = CollectorRegistry()
         self.requests = Counter("scenegrasp_requests_total", "Plan requests", ["transport", "method", "status"], registry=self.registry)
         self.latency = Histogram("scenegrasp_request_seconds", "Plan request latency", ["transport", "method"],
                                  buckets=(0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1, 2, 5, 10, 30), registry=self.registry)
         self.stage = Histogram("scenegrasp_stage_seconds", "Pipeline stage latency", ["stage"],
                                buckets=(0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5, 1, 5), registry=self.registry)
-        self.queue = Gauge(QUEUE_METRIC, "Plans waiting for or running on the worker", registry=self.registry)
+        self.queue = Gauge(QUEUE_METRIC, "Plans waiting for or running on the workers", registry=self.registry)
         self.not_run = Counter("scenegrasp_plans_not_run_total", "Admitted plans never run", ["reason"], registry=self.registry)
         if load:
             self._worker.submit(self._load, pipeline_kwargs)
@@ -128,7 +132,7 @@ class PlannerService:
                 raise self._overloaded()
 
     def _overloaded(self) -> Overloaded:
-        wait = max(1, int(np.ceil(self._admitted * self._plan_seconds)))
+        wait = max(1, int(np.ceil(self._admitted * self._plan_seconds / self.workers)))
         return Overloaded(f"{self._admitted} plans are queued, the most this server takes (--max-queue); retry in {wait} s", wait)
 
     def _done(self, future: Future) -> None:

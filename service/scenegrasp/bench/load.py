@@ -118,9 +118,10 @@ def _run(url: str, pid: int | None, workloads: dict[str, tuple[bytes, str]], dur
 
 
 def run_load(clients: list[int], duration_s: float, methods: list[str], out: Path, rate: float = 0.0, url: str | None = None,
-             max_queue: int | None = None, scenes: tuple[str, ...] = ("single",)) -> dict:
+             max_queue: int | None = None, scenes: tuple[str, ...] = ("single",), workers: int | None = None) -> dict:
     """Every closed-loop client count, then the open-loop rate (if any), against ``url`` or a
-    server started here (``max_queue``: its --max-queue), with the workloads ``methods`` x ``scenes``."""
+    server started here (``max_queue``, ``workers``: its --max-queue and --workers), with the
+    workloads ``methods`` x ``scenes``."""
     import contextlib
 
     from tqdm import tqdm
@@ -137,12 +138,14 @@ def run_load(clients: list[int], duration_s: float, methods: list[str], out: Pat
     with contextlib.ExitStack() as stack:
         pid = None
         if url is None:
-            server = stack.enter_context(loopback_server(**({"max_queue": max_queue} if max_queue else {})))
+            server = stack.enter_context(loopback_server(**({"max_queue": max_queue} if max_queue else {}),
+                                                         extra_args=("--workers", str(workers)) if workers else ()))
             url, pid = server["url"], server["proc"].pid
         runs = [_run(url, pid, workloads, duration_s, clients=n) for n in tqdm(clients, desc=f"load/{method}", unit="run")]
         if rate:
             runs.append(_run(url, pid, workloads, duration_s, rate=rate))
-    result = {"method": method, "scenes": list(scenes), "duration_s": duration_s, "url": url, "runs": runs}
+    result = {"method": method, "scenes": list(scenes), "duration_s": duration_s, "url": url,
+              "workers": workers, "max_queue": max_queue, "runs": runs}  # None: the server's default
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(result, indent=1))
     _plot(result, out / "load.png")
