@@ -61,3 +61,30 @@ def test_clutter_scene_spreads_objects_inside_the_workspace(box):
     assert np.all(np.abs(xy) < 0.2)
     assert world.object_speed() < 0.05
     assert World.build(objs).model.nbody >= 3 + 1
+
+
+def test_vgn_rounds_try_no_grasp_rated_under_the_robots_minimum_and_count_gsr_per_executed_grasp():
+    """In VGN's pile protocol a grasp rated under MIN_QUALITY is not tried and the round ends
+    (the paper's box protocol tries it); the report's GSR counts executed grasps only."""
+    from dataclasses import replace
+
+    from scenegrasp.bench.harness import run_clutter, trials_to_dicts
+    from scenegrasp.bench.planners import OraclePlanner
+    from scenegrasp.bench.report import summarise_clutter
+    from scenegrasp_client.motion import MIN_QUALITY
+
+    class RatedLow(OraclePlanner):
+        name = "oracle-rated-low"
+
+        def plan(self, frame):
+            return [replace(g, quality=MIN_QUALITY - 0.01) for g in super().plan(frame)]
+
+    objs = [load_ycb(n) for n in ("013_apple", "061_foam_brick")]
+    pile = run_clutter(RatedLow(objs), objs, scenes=1, mode="pile")
+    assert len(pile) == 1 and pile[0].grasp is None and not pile[0].success
+    box = run_clutter(RatedLow(objs), objs, scenes=1, mode="box")
+    assert box[0].grasp is not None  # the paper's protocol tries the best grasp whatever its rating
+    summary = summarise_clutter(trials_to_dicts(pile + box), n_objects=2)["oracle-rated-low"]
+    executed = [t.success for t in pile + box if t.grasp is not None]
+    assert summary["attempts"] == len(pile) + len(box) and summary["executed"] == len(executed) < summary["attempts"]
+    assert summary["executed_success_rate"] == np.mean(executed)

@@ -7,7 +7,9 @@ the planner's best grasp is executed with the full trial (lift, move back, rotat
 clutter: the paper's protocol ("box": 6 objects dropped from a box that is then removed, camera
 at 45 deg, a budget of 12 grasps, no rotation, clearance rate) and VGN's ("packed" and "pile",
 5 objects: a round ends when the table is clear, no grasp is proposed or after 2 consecutive
-failures; grasp success rate and declutter rate).
+failures; grasp success rate and declutter rate). In packed and pile, as VGN executes only grasps
+above its detection threshold, a grasp rated under the robot loop's MIN_QUALITY is not tried
+(the round ends); the paper's protocol tries the best grasp whatever its rating.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from scenegrasp.sim.objects import ObjectModel
 from scenegrasp.sim.scenes import CAMERAS, PAPER_YAWS_DEG, capture, clutter_scene, place_single
 from scenegrasp.sim.trial import run_trial
 from scenegrasp.sim.world import World
+from scenegrasp_client.motion import MIN_QUALITY
 
 CLUTTER_BUDGET, VGN_MAX_FAILURES = 12, 2
 
@@ -79,12 +82,13 @@ def random_world_change(rng: np.random.Generator) -> np.ndarray:
 
 
 def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool,
-             change: tuple[np.ndarray, Cell]) -> tuple[Grasp | None, object, float, float]:
-    """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best grasp in the simulator."""
+             change: tuple[np.ndarray, Cell], min_quality: float = 0.0) -> tuple[Grasp | None, object, float, float]:
+    """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best
+    grasp rated ``min_quality`` or more in the simulator."""
     w, cell = change
     told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not is_identity(w) else frame
     t0 = time.perf_counter()
-    grasps = planner.plan(told)
+    grasps = [g for g in planner.plan(told) if g.quality >= min_quality]
     planning = time.perf_counter() - t0
     if not grasps:
         return None, None, planning, 0.0
@@ -154,7 +158,7 @@ def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed:
                 rng = np.random.default_rng([seed, s, attempt])
                 frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
                 change = world_change(world_frame, np.random.default_rng([seed, s, attempt, 1]))
-                grasp, result, planning, wall = _execute(world, planner, frame, False, True, change)
+                grasp, result, planning, wall = _execute(world, planner, frame, False, True, change, MIN_QUALITY if vgn else 0.0)
                 trial = Trial(planner.name, world.objects[result.object_id].name if result and result.object_id is not None else "",
                               angle, 0.0, bool(result and result.success), result.reason if result else "no grasp proposed",
                               planning, wall, scene=s, attempt=attempt, grasp=grasp.to_dict() if grasp else None)

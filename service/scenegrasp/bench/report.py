@@ -41,15 +41,19 @@ def summarise_single(trials: list[dict]) -> dict:
 
 
 def summarise_clutter(trials: list[dict], n_objects: int) -> dict:
-    """Per planner: clearance (removed / placed), grasp success rate, mean over scenes."""
+    """Per planner: clearance (removed / placed, mean over scenes); grasp success rate per attempt
+    (every look and plan, one that found no grasp to try included) and per executed grasp (VGN's
+    GSR: attempts where a grasp was tried)."""
     out = {}
     for planner in sorted({t["planner"] for t in trials}):
         mine = [t for t in trials if t["planner"] == planner]
         scenes = sorted({t["scene"] for t in mine})
         cleared = [sum(t["success"] for t in mine if t["scene"] == s) / n_objects for s in scenes]
+        executed = [t["success"] for t in mine if t["grasp"] is not None]
         out[planner] = {"clearance": float(np.mean(cleared)), "mean": float(np.mean(cleared)),
                         "grasp_success_rate": float(np.mean([t["success"] for t in mine])),
-                        "attempts": len(mine), "scenes": len(scenes), "per_scene_clearance": cleared}
+                        "executed_success_rate": float(np.mean(executed)) if executed else 0.0,
+                        "attempts": len(mine), "executed": len(executed), "scenes": len(scenes), "per_scene_clearance": cleared}
     return out
 
 
@@ -144,12 +148,15 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
         col = 0 if mode == "packed" else 2
         lines += ["| | " + " | ".join(planners) + " | " + " | ".join(f"{k} (GIGA paper)" for k in VGN_TABLE) + " |",
                   "|---" * (1 + len(planners) + len(VGN_TABLE)) + "|",
-                  "| GSR (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners)
+                  "| GSR (%) | " + " | ".join(f"{100 * summary[p]['executed_success_rate']:.1f}" for p in planners)
                   + " | " + " | ".join(f"{v[col]:.1f}" for v in VGN_TABLE.values()) + " |",
                   "| DR (%) | " + " | ".join(f"{100 * summary[p]['clearance']:.1f}" for p in planners)
                   + " | " + " | ".join(f"{v[col + 1]:.1f}" for v in VGN_TABLE.values()) + " |"]
-    lines += ["", "| attempts | " + " | ".join(str(summary[p]["attempts"]) for p in planners) + " |",
-              "| grasp success rate (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |",
+    if mode != "box":
+        lines += ["", "GSR as VGN counts it: successes per executed grasp (a round ends when no grasp is tried)."]
+    lines += ["", "| attempts (executed grasps) | " + " | ".join(f"{summary[p]['attempts']} ({summary[p]['executed']})" for p in planners) + " |",
+              "| grasp success rate per attempt (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |",
+              "| per executed grasp (%) | " + " | ".join(f"{100 * summary[p]['executed_success_rate']:.1f}" for p in planners) + " |",
               "| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
     lines += _not_cleared_lines(trials, object_names(meta["objects"]), meta["scenes"])
     lines += _failure_lines(trials) + _wilcoxon_lines(tests, "scenes")
