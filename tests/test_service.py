@@ -411,9 +411,12 @@ def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
     def slow_plan():
         return _post(small_server, _npy(clutter.depth), _body(clutter, method="sag"))
 
-    t0 = time.perf_counter()
-    assert slow_plan().status_code == 200
-    quick_timeout_s = max(0.05, (time.perf_counter() - t0) / 4)
+    seconds = []
+    for _ in range(2):  # the shorter of two: the first may be slower (a cold plan)
+        t0 = time.perf_counter()
+        assert slow_plan().status_code == 200
+        seconds.append(time.perf_counter() - t0)
+    quick_timeout_s = max(0.05, min(seconds) / 4)
 
     def http_quick():
         assert _post(small_server, _npy(frame.depth), _body(frame, options={"timeout_s": quick_timeout_s})).status_code == 504

@@ -64,8 +64,9 @@ def test_clutter_scene_spreads_objects_inside_the_workspace(box):
 
 
 def test_vgn_rounds_try_no_grasp_rated_under_the_robots_minimum_and_count_gsr_per_executed_grasp():
-    """In VGN's pile protocol a grasp rated under MIN_QUALITY is not tried and the round ends
-    (the paper's box protocol tries it); the report's GSR counts executed grasps only."""
+    """In VGN's pile protocol no grasp rated under MIN_QUALITY is tried: with none rated higher
+    the round ends, and says so (the paper's box protocol tries the best one whatever its
+    rating); the report's GSR counts executed grasps only."""
     from dataclasses import replace
 
     from scenegrasp.bench.harness import run_clutter, trials_to_dicts
@@ -82,6 +83,7 @@ def test_vgn_rounds_try_no_grasp_rated_under_the_robots_minimum_and_count_gsr_pe
     objs = [load_ycb(n) for n in ("013_apple", "061_foam_brick")]
     pile = run_clutter(RatedLow(objs), objs, scenes=1, mode="pile")
     assert len(pile) == 1 and pile[0].grasp is None and not pile[0].success
+    assert pile[0].reason == f"no grasp rated {MIN_QUALITY:g} or more"
     box = run_clutter(RatedLow(objs), objs, scenes=1, mode="box")
     assert box[0].grasp is not None  # the paper's protocol tries the best grasp whatever its rating
     summary = summarise_clutter(trials_to_dicts(pile + box), n_objects=2)["oracle-rated-low"]

@@ -9,8 +9,8 @@
 # pulls from and set `image` below. On GPU nodes use the CUDA image (Dockerfile header) and add
 # `nvidia.com/gpu: 1` to the container's limits (and a memory limit measured on the GPU node):
 # `--device auto` then plans on the GPU. Each
-# replica keeps both networks warm and plans one request at a time; `--max-queue` bounds what it
-# admits (full: 429 / RESOURCE_EXHAUSTED with Retry-After at once).
+# replica keeps both networks warm and plans `--workers` requests at a time; `--max-queue` bounds
+# what it admits (full: 429 / RESOURCE_EXHAUSTED with Retry-After at once).
 ---
 apiVersion: v1
 kind: Service
@@ -49,7 +49,7 @@ spec:  # no replicas: the autoscaler sets them (an apply would reset them)
         - name: planner
           image: scenegrasp:0.1.0
           # --precision auto (the default): the grasp network in bf16 where the GPU or CPU computes it natively (README: latency)
-          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --precision, auto, --max-queue, "8",
+          args: [serve, --http-port, "8000", --grpc-port, "50051", --device, auto, --precision, auto, --max-queue, "8", --workers, "2",
                  --token-file, /var/run/secrets/scenegrasp/token]
           ports:
             - {name: http, containerPort: 8000}
@@ -57,7 +57,7 @@ spec:  # no replicas: the autoscaler sets them (an apply would reset them)
           env:
             - {name: OMP_NUM_THREADS, value: "2"}  # torch's threads = the CPUs requested below
           resources:
-            requests: {cpu: "2", memory: 1Gi}  # one CPU replica: 480-680 MB resident in the soaks (README)
+            requests: {cpu: "2", memory: 1Gi}  # one CPU replica: 480-680 MB resident in the one-worker soaks, peaks of 880-970 MB with two workers under load (README)
             limits: {memory: 2Gi}  # CPU; a CUDA process holds more (its runtime): measure it before setting a GPU pod's
           # liveness: the process answers (/healthz is open, needs no token, never waits on a plan)
           livenessProbe:

@@ -1,7 +1,7 @@
 """The gRPC front door: scenegrasp.v2.GraspPlanner/Plan, the standard health service, reflection.
 
 Thin: it turns the protobuf request into the same validated request model as HTTP, queues it on
-the service's worker and waits at most until the call's deadline. Status codes come from
+the service's workers and waits at most until the call's deadline. Status codes come from
 api/errors.py: INVALID_ARGUMENT with a message that names the field (and the field as
 ``google.rpc.BadRequest`` details), RESOURCE_EXHAUSTED when the queue is full (with
 ``google.rpc.RetryInfo``: when to try again), UNAVAILABLE while the

@@ -2,7 +2,7 @@
 /readyz, /metrics, /docs, and the /viewer page of the scenes kept from debug answers.
 
 Thin: it decodes and validates the multipart parts (api/schemas.py), hands the plan to the
-service's worker and awaits it without blocking the event loop. Errors are
+service's workers and awaits it without blocking the event loop. Errors are
 ``{"error": {"field", "message"}, "request_id"}`` with the status of api/errors.py: 413 for an
 oversize upload, 422 for anything else wrong in the request, 429 with Retry-After when the queue
 is full, 503 while the models load (or when a method's model is not installed), 504 past the

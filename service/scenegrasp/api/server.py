@@ -1,10 +1,10 @@
 """`scenegrasp serve`: one process, HTTP (FastAPI on uvicorn) and gRPC, sharing one warm pipeline.
 
-The models load (and are warmed up with one SAG plan) on the worker thread right after start;
+The models load (and are warmed up with one SAG plan) on a worker thread right after start;
 /healthz (liveness) answers at once, /readyz and the gRPC health service say "not serving" until
 the models are warm. SIGINT / SIGTERM drain: readiness turns false and new plans get 503 /
 UNAVAILABLE, while the plans already admitted (running or queued) finish, for up to GRACE_S;
-then uvicorn stops, then the gRPC server, then the worker, and the process exits 0.
+then uvicorn stops, then the gRPC server, then the workers, and the process exits 0.
 """
 
 from __future__ import annotations

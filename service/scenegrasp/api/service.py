@@ -4,7 +4,7 @@ metrics.
 Admission: at most ``max_queue`` plans wait for or run on the workers; one more is refused at
 once (errors.Overloaded: 429 with Retry-After, RESOURCE_EXHAUSTED), rather than queued to time
 out. A plan whose deadline (the gRPC deadline, or ``options.timeout_s``) has passed when the
-worker reaches it is not run, nor one whose caller has gone (the front doors cancel its future:
+workers reach it is not run, nor one whose caller has gone (the front doors cancel its future:
 a closed HTTP connection, a cancelled or expired RPC). The queue gauge counts the plans admitted
 and not yet done, decremented by the future's done callback, which runs on every path.
 
@@ -126,7 +126,7 @@ class PlannerService:
 
     def check_room(self) -> None:
         """Overloaded at once when the queue is full: the HTTP front door asks before it reads an
-        upload, so that a flood of refused requests costs the planning worker almost nothing."""
+        upload, so that a flood of refused requests costs the planning workers almost nothing."""
         with self._lock:
             if self._admitted >= self.max_queue:
                 raise self._overloaded()
@@ -151,7 +151,8 @@ class PlannerService:
         result = self.pipeline.plan(frame, request.method, request.max_grasps, request.options.seed,
                                     request.options.sag_network, debug=request.options.debug)
         seconds = time.perf_counter() - t0
-        self._plan_seconds = 0.8 * self._plan_seconds + 0.2 * seconds
+        with self._lock:
+            self._plan_seconds = 0.8 * self._plan_seconds + 0.2 * seconds
         for stage, ms in result.timings_ms.items():
             if stage != "total":
                 self.stage.labels(stage).observe(ms / 1000)

@@ -8,8 +8,9 @@ clutter: the paper's protocol ("box": 6 objects dropped from a box that is then 
 at 45 deg, a budget of 12 grasps, no rotation, clearance rate) and VGN's ("packed" and "pile",
 5 objects: a round ends when the table is clear, no grasp is proposed or after 2 consecutive
 failures; grasp success rate and declutter rate). In packed and pile, as VGN executes only grasps
-above its detection threshold, a grasp rated under the robot loop's MIN_QUALITY is not tried
-(the round ends); the paper's protocol tries the best grasp whatever its rating.
+above its detection threshold, the best grasp rated MIN_QUALITY (the robot loop's) or more is
+tried, and the round ends when there is none; the paper's protocol tries the best grasp whatever
+its rating.
 """
 
 from __future__ import annotations
@@ -82,20 +83,22 @@ def random_world_change(rng: np.random.Generator) -> np.ndarray:
 
 
 def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool,
-             change: tuple[np.ndarray, Cell], min_quality: float = 0.0) -> tuple[Grasp | None, object, float, float]:
+             change: tuple[np.ndarray, Cell], min_quality: float = 0.0) -> tuple[Grasp | None, object, float, float, str]:
     """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best
-    grasp rated ``min_quality`` or more in the simulator."""
+    grasp rated ``min_quality`` or more in the simulator: (grasp, trial result, planning s,
+    trial wall s, why no grasp was tried: "" when one was)."""
     w, cell = change
     told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not is_identity(w) else frame
     t0 = time.perf_counter()
-    grasps = [g for g in planner.plan(told) if g.quality >= min_quality]
+    proposed = planner.plan(told)
+    grasps = [g for g in proposed if g.quality >= min_quality]
     planning = time.perf_counter() - t0
     if not grasps:
-        return None, None, planning, 0.0
+        return None, None, planning, 0.0, f"no grasp rated {min_quality:g} or more" if proposed else "no grasp proposed"
     best = replace(grasps[0], pose=invert(w) @ grasps[0].pose) if told is not frame else grasps[0]
     t1 = time.perf_counter()
     result = run_trial(world, best.pose, best.width, rotate=rotate, remove_on_success=remove)
-    return best, result, planning, time.perf_counter() - t1
+    return best, result, planning, time.perf_counter() - t1, ""
 
 
 def single_trial_plan(angles: list[float], orientations: int) -> list[tuple[float, float]]:
@@ -125,9 +128,9 @@ def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float]
                 rng = np.random.default_rng([seed, k, int(angle), int(yaw)])
                 frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
                 change = world_change(world_frame, np.random.default_rng([seed, k, int(angle), int(yaw), 1]))
-                grasp, result, planning, wall = _execute(world, planner, frame, True, False, change)
+                grasp, result, planning, wall, why = _execute(world, planner, frame, True, False, change)
                 trial = Trial(planner.name, obj.name, angle, yaw, bool(result and result.success),
-                              result.reason if result else "no grasp proposed", planning, wall,
+                              result.reason if result else why, planning, wall,
                               grasp=grasp.to_dict() if grasp else None)
                 trials.append(trial)
                 if on_view:
@@ -158,9 +161,9 @@ def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed:
                 rng = np.random.default_rng([seed, s, attempt])
                 frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
                 change = world_change(world_frame, np.random.default_rng([seed, s, attempt, 1]))
-                grasp, result, planning, wall = _execute(world, planner, frame, False, True, change, MIN_QUALITY if vgn else 0.0)
+                grasp, result, planning, wall, why = _execute(world, planner, frame, False, True, change, MIN_QUALITY if vgn else 0.0)
                 trial = Trial(planner.name, world.objects[result.object_id].name if result and result.object_id is not None else "",
-                              angle, 0.0, bool(result and result.success), result.reason if result else "no grasp proposed",
+                              angle, 0.0, bool(result and result.success), result.reason if result else why,
                               planning, wall, scene=s, attempt=attempt, grasp=grasp.to_dict() if grasp else None)
                 trials.append(trial)
                 if on_view:

@@ -43,7 +43,7 @@ def summarise_single(trials: list[dict]) -> dict:
 def summarise_clutter(trials: list[dict], n_objects: int) -> dict:
     """Per planner: clearance (removed / placed, mean over scenes); grasp success rate per attempt
     (every look and plan, one that found no grasp to try included) and per executed grasp (VGN's
-    GSR: attempts where a grasp was tried)."""
+    GSR: attempts where a grasp was tried; None when none was)."""
     out = {}
     for planner in sorted({t["planner"] for t in trials}):
         mine = [t for t in trials if t["planner"] == planner]
@@ -52,9 +52,13 @@ def summarise_clutter(trials: list[dict], n_objects: int) -> dict:
         executed = [t["success"] for t in mine if t["grasp"] is not None]
         out[planner] = {"clearance": float(np.mean(cleared)), "mean": float(np.mean(cleared)),
                         "grasp_success_rate": float(np.mean([t["success"] for t in mine])),
-                        "executed_success_rate": float(np.mean(executed)) if executed else 0.0,
+                        "executed_success_rate": float(np.mean(executed)) if executed else None,
                         "attempts": len(mine), "executed": len(executed), "scenes": len(scenes), "per_scene_clearance": cleared}
     return out
+
+
+def _percent(rate: float | None) -> str:
+    return "-" if rate is None else f"{100 * rate:.1f}"
 
 
 def _angle_key(angle) -> str:
@@ -148,7 +152,7 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
         col = 0 if mode == "packed" else 2
         lines += ["| | " + " | ".join(planners) + " | " + " | ".join(f"{k} (GIGA paper)" for k in VGN_TABLE) + " |",
                   "|---" * (1 + len(planners) + len(VGN_TABLE)) + "|",
-                  "| GSR (%) | " + " | ".join(f"{100 * summary[p]['executed_success_rate']:.1f}" for p in planners)
+                  "| GSR (%) | " + " | ".join(_percent(summary[p]["executed_success_rate"]) for p in planners)
                   + " | " + " | ".join(f"{v[col]:.1f}" for v in VGN_TABLE.values()) + " |",
                   "| DR (%) | " + " | ".join(f"{100 * summary[p]['clearance']:.1f}" for p in planners)
                   + " | " + " | ".join(f"{v[col + 1]:.1f}" for v in VGN_TABLE.values()) + " |"]
@@ -156,7 +160,7 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
         lines += ["", "GSR as VGN counts it: successes per executed grasp (a round ends when no grasp is tried)."]
     lines += ["", "| attempts (executed grasps) | " + " | ".join(f"{summary[p]['attempts']} ({summary[p]['executed']})" for p in planners) + " |",
               "| grasp success rate per attempt (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |",
-              "| per executed grasp (%) | " + " | ".join(f"{100 * summary[p]['executed_success_rate']:.1f}" for p in planners) + " |",
+              "| per executed grasp (%) | " + " | ".join(_percent(summary[p]["executed_success_rate"]) for p in planners) + " |",
               "| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
     lines += _not_cleared_lines(trials, object_names(meta["objects"]), meta["scenes"])
     lines += _failure_lines(trials) + _wilcoxon_lines(tests, "scenes")

@@ -56,6 +56,8 @@ class CompletionNet(nn.Module):
         e3 = _through(self.enc3[-1:], e3, drawn)
         b = _through(self.bottleneck, e3, drawn).view(-1, *self._bottom)
         d3 = _through(self.dec3, torch.cat([b, e3], 1), drawn)
+        if drawn is not None and next(drawn, None) is not None:
+            raise ValueError(f"{len(masks)} masks for the {len(self._dropout_shapes())} dropout layers")
         d2 = self.dec2(torch.cat([d3, e2], 1))
         return self._last_layer(torch.cat([d2, e1], 1))
 
@@ -63,8 +65,8 @@ class CompletionNet(nn.Module):
         """dec1 (one output channel). On the CPU in float32 it runs ATen's own transposed
         convolution: oneDNN's, which nn.ConvTranspose3d picks there, took 82 ms against 24 ms on
         60 grids of 32 x 16^3 (the same logits to 3e-6) on this project's 2-core machine; for the
-        other layers oneDNN is the faster one."""
-        if x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu"):
+        other layers oneDNN is the faster one. Training keeps nn.ConvTranspose3d."""
+        if x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu") and not torch.is_grad_enabled():
             d = self.dec1
             return torch.ops.aten.slow_conv_transpose3d(x, d.weight, d.kernel_size, d.bias, d.stride, d.padding)
         return self.dec1(x)
@@ -82,7 +84,7 @@ class CompletionNet(nn.Module):
         seeded with s, it gives each grid what torch.manual_seed(s) and nn.Dropout in training
         mode give running the grids one after the other, T passes each. The network stays in
         eval mode."""
-        keep = 1.0 - self.enc3[-1].p
+        keep = 1.0 - self.enc3[-1].p  # every dropout layer has the same p (``dropout``)
         per_grid = [[torch.empty(samples, *shape).bernoulli_(keep, generator=generator).div_(keep)
                      for shape in self._dropout_shapes()] for _ in range(len(partial))]
         masks = [torch.cat(layer).to(partial.device) for layer in zip(*per_grid)]
