@@ -77,7 +77,7 @@ class PlannerService:
         self.pipeline = None
         self.ready = threading.Event()
         self.load_error: str | None = None
-        self._worker = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="planner")
+        self._workers = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="planner")
         self.registry = CollectorRegistry()
         self.requests = Counter("scenegrasp_requests_total", "Plan requests", ["transport", "method", "status"], registry=self.registry)
         self.latency = Histogram("scenegrasp_request_seconds", "Plan request latency", ["transport", "method"],
@@ -87,7 +87,7 @@ class PlannerService:
         self.queue = Gauge(QUEUE_METRIC, "Plans waiting for or running on the workers", registry=self.registry)
         self.not_run = Counter("scenegrasp_plans_not_run_total", "Admitted plans never run", ["reason"], registry=self.registry)
         if load:
-            self._worker.submit(self._load, pipeline_kwargs)
+            self._workers.submit(self._load, pipeline_kwargs)
 
     def _load(self, kwargs: dict) -> None:
         try:
@@ -120,7 +120,7 @@ class PlannerService:
             self._admitted += 1
             self.queue.set(self._admitted)
         deadline = time.monotonic() + (request.options.timeout_s if deadline_s is None else deadline_s)
-        future = self._worker.submit(self._plan, frame, request, transport, request_id, deadline)
+        future = self._workers.submit(self._plan, frame, request, transport, request_id, deadline)
         future.add_done_callback(self._done)
         return request_id, future
 
@@ -185,7 +185,7 @@ class PlannerService:
         return False
 
     def close(self) -> None:
-        self._worker.shutdown(wait=False, cancel_futures=True)
+        self._workers.shutdown(wait=False, cancel_futures=True)
 
 
 def warmup_frame():
