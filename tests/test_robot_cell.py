@@ -3,6 +3,8 @@
 The whole-stack test runs three processes (planner, cell, robot loop) as `bench cell` does.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from scenegrasp.core.geometry import make_pose
 from scenegrasp.sim.franky_cell import DOWN, HAND_EYE, VIEW_POSE, FrankyCell
 from scenegrasp.sim.objects import load_objects
 from scenegrasp_client.adapters.franky import HELD_MIN_WIDTH, ArmSettings, FrankyArm
+from scenegrasp_client.franka import TCP_OFFSET, WRIST_REACH, wrist_distance
 
 SIM = ArmSettings(relative_dynamics=0.5, realtime=False)
 
@@ -42,11 +45,30 @@ def test_moves_report_arrival_and_the_hand_camera_follows_the_hand(cell_and_arm)
     assert np.allclose(arm.tcp_pose(), VIEW_POSE, atol=2e-3)
     # the camera pose the robot side computes (measured TCP x hand-eye) is where the cell renders from
     assert np.allclose(arm.tcp_pose() @ HAND_EYE, cell.camera_pose(), atol=1e-3)
-    # 1.5 m from the base is beyond the FR3's reach: franky refuses the move, or it ends elsewhere; either way it says so
+    # 1.5 m from the base is beyond the FR3's reach: refused, and the arm stays where it stood
     assert not arm.move_to(make_pose(DOWN, [1.5, 0.0, 0.3]))
-    assert arm.last_error.startswith("move to [1.5, 0.0, 0.3]: ")
-    arm.move_home()  # and the arm comes back from wherever it stopped
+    assert arm.last_error.startswith("move to [1.5, 0.0, 0.3]: out of reach")
+    assert np.allclose(arm.tcp_pose(), VIEW_POSE, atol=2e-3)
+    # joint 1 sent past its limit stops at the limit: the move says how far from its target it ended
+    beyond_limit = np.array(arm.home_joints) + [np.pi, 0, 0, 0, 0, 0, 0]
+    assert not arm.move_joints(beyond_limit)
+    assert re.fullmatch(r"joint move: stopped \d\.\d{3} rad from the target joints", arm.last_error)
+    arm.move_home()  # and the arm comes back from where it stopped
     assert np.allclose(arm.joints(), arm.home_joints, atol=0.02)
+
+
+@pytest.mark.parametrize("robot", ["panda", "fr3"])
+def test_the_reach_bound_never_refuses_a_pose_the_arm_can_take(robot):
+    """WRIST_REACH is a bound of the arm's kinematics: every TCP pose of random joint angles
+    (the planner's own forward kinematics) lies within it, and the farthest come close to it."""
+    from scenegrasp.core.grasping.ranking import ArmReach
+
+    arm = ArmReach(robot)
+    hand, _, _ = arm.forward(np.random.default_rng(1).uniform(arm.lower, arm.upper, (100_000, 7)))
+    tcp = hand.copy()
+    tcp[:, :3, 3] += TCP_OFFSET * hand[:, :3, 2]
+    distances = np.array([wrist_distance(pose) for pose in tcp])
+    assert distances.max() <= WRIST_REACH and distances.max() > WRIST_REACH - 0.01
 
 
 def test_one_pick_through_the_whole_stack(tmp_path):

@@ -22,10 +22,12 @@ franky's ControlException, one its trajectory generator cannot plan a RuntimeErr
 planner failed with error code -111", seen for a target 1.5 m away); the adapter recovers the
 robot (``recover_from_errors``) and returns False, keeping the reason in ``errors``
 (``last_error``: the latest). A move that ends (the arm standing still) away from its target, by
-more than ARRIVED_M / ARRIVED_RAD, returns False too: pressed against the table, stopped by an
-object, or sent beyond reach (franky-sim may also accept an unreachable Cartesian target without
-an error and leave the arm wherever its controller got to). A lost connection or a gripper fault
-raises ArmError.
+more than ARRIVED_M / ARRIVED_RAD, returns False too: stopped by an object or a joint limit. A
+Cartesian target out of the arm's reach whatever its joints (``franka.wrist_distance`` beyond
+WRIST_REACH) is refused without moving: franky-sim accepts one and swings the arm into its joint
+limits, in a different tangle each time, from which a joint motion home does not always come back;
+a real arm would stop on a joint-limit reflex somewhere on the way. A lost connection or a gripper
+fault raises ArmError.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenegrasp_client.franka import MAX_OPENING, READY_JOINTS
+from scenegrasp_client.franka import MAX_OPENING, READY_JOINTS, WRIST_REACH, wrist_distance
 
 HELD_MIN_WIDTH = 0.003  # m, fingers closed narrower than this hold nothing (an empty close ends near 1.6 mm)
 STILL_SPEED, STILL_TIMEOUT = 0.005, 2.0  # rad/s, s: a motion is over when every joint is this slow (or after the timeout)
@@ -149,8 +151,12 @@ class FrankyArm:
             return "" if off_m <= ARRIVED_M and off_rad <= ARRIVED_RAD else \
                 f"stopped {off_m * 1000:.0f} mm and {np.rad2deg(off_rad):.1f} deg from the target"
 
+        what = f"move to {np.round(tcp_pose[:3, 3], 3).tolist()}"
+        if (wrist := wrist_distance(tcp_pose)) > WRIST_REACH:
+            self.errors.append(f"{what}: out of reach, the wrist {wrist:.3f} m from the shoulder (at most {WRIST_REACH} m); not moved")
+            return False
         target = self.franky.CartesianMotion(self.franky.Affine(tcp_pose), self.franky.ReferenceType.Absolute)
-        return self._move(target, miss, f"move to {np.round(tcp_pose[:3, 3], 3).tolist()}")
+        return self._move(target, miss, what)
 
     def move_joints(self, joints) -> bool:
         joints = np.asarray(joints, float)
