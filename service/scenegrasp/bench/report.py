@@ -158,10 +158,12 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
                   + " | " + " | ".join(f"{v[col + 1]:.1f}" for v in VGN_TABLE.values()) + " |"]
     if mode != "box":
         lines += ["", "GSR as VGN counts it: successes per executed grasp (a round ends when no grasp is tried)."]
-    lines += ["", "| attempts (executed grasps) | " + " | ".join(f"{summary[p]['attempts']} ({summary[p]['executed']})" for p in planners) + " |",
-              "| grasp success rate per attempt (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |",
-              "| per executed grasp (%) | " + " | ".join(_percent(summary[p]["executed_success_rate"]) for p in planners) + " |",
-              "| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
+    lines += ["", "| | " + " | ".join(planners) + " |", "|---" * (1 + len(planners)) + "|",
+              "| attempts (executed grasps) | " + " | ".join(f"{summary[p]['attempts']} ({summary[p]['executed']})" for p in planners) + " |",
+              "| grasp success rate per attempt (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |"]
+    if mode == "box":  # packed and pile show it as GSR above
+        lines += ["| per executed grasp (%) | " + " | ".join(_percent(summary[p]["executed_success_rate"]) for p in planners) + " |"]
+    lines += ["| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
     lines += _not_cleared_lines(trials, object_names(meta["objects"]), meta["scenes"])
     lines += _failure_lines(trials) + _wilcoxon_lines(tests, "scenes")
     lines += ["", "![per scene](per_scene.png)", ""] + [f"![{p.name}]({p.name})" for p in sorted(out.glob("view_*.png"))]
