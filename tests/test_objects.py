@@ -47,3 +47,41 @@ def test_primitives_are_deterministic_and_household_sized():
     for i in range(10):
         ext = objects.make_primitive(i).mesh.extents
         assert 0.015 < ext.max() < 0.3
+
+
+def test_household_shapes_are_deterministic_watertight_and_their_pieces_fill_them():
+    assert len(objects.object_names("shapes")) == len(objects.FAMILIES) * objects.SHAPES_PER_FAMILY
+    with pytest.raises(ValueError, match="unknown shape family 'vase'"):
+        objects.make_household_shape("vase", 0)
+    for family in objects.FAMILIES:
+        a, b = objects.load_by_name(f"shape_{family}_0003"), objects.make_household_shape(family, 3)
+        assert a.name == f"shape_{family}_0003" and np.array_equal(a.mesh.vertices, b.mesh.vertices)
+        for i in range(8):
+            obj = objects.make_household_shape(family, i)
+            assert obj.mesh.is_watertight and 0.015 < obj.mesh.extents.max() < 0.31
+            assert np.allclose(obj.mesh.bounds.mean(axis=0), 0.0, atol=1e-9)  # the body frame at the box's centre
+            pieces_volume = sum(objects.trimesh.convex.convex_hull(p).volume for p in obj.pieces)
+            assert pieces_volume == pytest.approx(obj.mesh.volume, rel=0.05)  # collision pieces are the shape, no more
+            if family in ("bowl", "cup"):  # open vessels: most of their hull is air
+                assert obj.mesh.volume < 0.5 * obj.mesh.convex_hull.volume
+
+
+def test_household_shapes_rest_where_they_are_put_in_mujoco():
+    """One of each family, put down in its most probable stable pose, stays there: its pieces
+    carry it on the table (no sinking, tipping or rolling away)."""
+    from scenegrasp.core.geometry import make_pose
+    from scenegrasp.sim.world import World, resting_height, stable_orientation
+
+    shapes = [objects.make_household_shape(family, 1) for family in objects.FAMILIES]
+    world = World.build(shapes, with_hand=False)
+    starts = []
+    for i, obj in enumerate(shapes):
+        rotation = stable_orientation(obj)
+        starts.append(make_pose(rotation, [0.3 * (i % 3 - 1), 0.3 * (i // 3 - 0.5), resting_height(obj, rotation)]))
+        world.set_object_pose(i, starts[-1])
+    world.settle(max_seconds=3.0)
+    for i, obj in enumerate(shapes):
+        pose = world.object_pose(i)
+        lowest = float(np.min(obj.mesh.vertices @ pose[:3, :3].T[:, 2] + pose[2, 3]))
+        assert np.linalg.norm(pose[:2, 3] - starts[i][:2, 3]) < 0.01, obj.name
+        assert abs(lowest) < 0.004, obj.name

@@ -6,7 +6,8 @@ bounding box) plus a list of convex pieces for physics and collision checking:
 - YCB and folder meshes: a convex decomposition by coacd on a decimated copy, deterministic
   (seed 0) and cached on disk (``$SCENEGRASP_CACHE``, default ~/.cache/scenegrasp);
 - pybullet random_urdfs: the convex pieces the .obj is made of (its connected components);
-- procedural primitives: the primitives themselves.
+- procedural primitives: the primitives themselves;
+- household shape families (shapes.py): their exact convex parts.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import open3d as o3d  # noqa: F401  (must be imported before coacd: the reverse 
 import trimesh
 
 from scenegrasp.core import hand
+from scenegrasp.sim.shapes import FAMILIES, make_shape
 
 DEV_SINGLE = ["004_sugar_box", "005_tomato_soup_can", "006_mustard_bottle", "008_pudding_box",
               "011_banana", "013_apple", "025_mug", "035_power_drill", "037_scissors",
@@ -38,6 +40,7 @@ YCB_MASS = {"004_sugar_box": 0.514, "005_tomato_soup_can": 0.349, "006_mustard_b
 DENSITY = 400.0  # kg/m^3, a household average (cardboard, plastic, fruit)
 FRICTION = 0.6  # sliding friction of object surfaces in simulation
 VAL_FRACTION = 0.1  # fixed, seeded part of train held out for model selection
+SHAPES_PER_FAMILY = 50  # objects of each shapes.FAMILIES family in the `shapes` set
 
 
 @dataclass
@@ -194,6 +197,13 @@ def make_primitive(index: int) -> ObjectModel:
                        source="primitive", _pieces=pieces)
 
 
+def make_household_shape(family: str, index: int) -> ObjectModel:
+    """Shape ``index`` of a shapes.FAMILIES family, named shape_FAMILY_NNNN."""
+    mesh, pieces = make_shape(family, index)
+    return ObjectModel(name=f"shape_{family}_{index:04d}", mesh=mesh, mass=_mass_from_pieces(pieces, mesh),
+                       source="shape", _pieces=pieces)
+
+
 def train_val_split(names: list[str], seed: int = 0) -> tuple[list[str], list[str]]:
     """Fixed, seeded split by object name: (train, val)."""
     rng = np.random.default_rng(seed)
@@ -214,11 +224,14 @@ def load_by_name(name: str) -> ObjectModel | None:
         return load_random_urdf(index, np.random.default_rng(index))
     if name.startswith("primitive_"):
         return make_primitive(int(name.split("_")[1]))
+    if name.startswith("shape_"):
+        _, family, index = name.split("_")
+        return make_household_shape(family, int(index))
     return load_ycb(name)
 
 
 def object_names(spec: str) -> list[str]:
-    """Object names for a SPEC: dev, dev-clutter, train, val, ycb:A,B or a folder (file paths)."""
+    """Object names for a SPEC: dev, dev-clutter, train, val, shapes, ycb:A,B or a folder (file paths)."""
     if spec == "dev":
         return list(DEV_SINGLE)
     if spec == "dev-clutter":
@@ -226,6 +239,8 @@ def object_names(spec: str) -> list[str]:
     if spec in ("train", "val"):
         train, val = train_val_split(train_pool())
         return train if spec == "train" else val
+    if spec == "shapes":
+        return [f"shape_{family}_{i:04d}" for family in FAMILIES for i in range(SHAPES_PER_FAMILY)]
     if spec.startswith("ycb:"):
         names = [n.strip() for n in spec[4:].split(",") if n.strip()]
         if not names:
@@ -237,7 +252,7 @@ def object_names(spec: str) -> list[str]:
         if not files:
             raise ValueError(f"folder {spec} holds no .stl/.obj/.ply mesh")
         return [str(p) for p in files]
-    raise ValueError(f"unknown object spec {spec!r}: use dev, dev-clutter, train, val, ycb:NAME,... or a folder of meshes")
+    raise ValueError(f"unknown object spec {spec!r}: use dev, dev-clutter, train, val, shapes, ycb:NAME,... or a folder of meshes")
 
 
 def load_any(name: str) -> ObjectModel | None:
