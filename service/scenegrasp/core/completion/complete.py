@@ -1,7 +1,7 @@
 """Shape completion of segmented objects, and their meshes.
 
 1. frame the observed points in the camera-aligned grid (voxel.py) and voxelize them;
-2. T Monte-Carlo dropout passes of the network, averaged into the mean occupancy (every object
+2. T = SAMPLES Monte-Carlo dropout passes of the network, averaged into the mean occupancy (every object
    of a scene in one batch, in the pipeline's number format: core/precision.py);
 3. drop voxels below the table from the mean (not merged with the observed voxels: the network
    has them as input and reproduces the seen surface, while forcing them occupied keeps every
@@ -26,7 +26,7 @@ from scenegrasp.core.completion.voxel import Framing
 from scenegrasp.core.geometry import invert, transform_points
 from scenegrasp.core.precision import inference, network_format
 
-SAMPLES = 10
+SAMPLES = 6  # Monte-Carlo samples: 4, 6 and 10 gave the same success on val (docs/bench/mc_samples)
 BATCH_GRIDS = 80  # grids (objects x samples) per forward pass: about 40 MB of activations in float32
 SMOOTHING_ITERATIONS = 5
 SURFACE_INSET = 0.5  # voxels the level-0.5 surface is moved inwards (see occupancy_mesh)
