@@ -79,8 +79,10 @@ def test_clutter_report_counts_the_scenes_each_object_was_left_in():
 
     trials = [trial("stg", 0, "a", True), trial("stg", 0, "b", False), trial("stg", 1, "a", True),
               trial("stg", 1, "b", True), trial("naive", 0, "", False), trial("naive", 1, "a", True)]
-    lines = _not_cleared_lines(trials, ["a", "/meshes/b.obj"], scenes=2)
-    assert lines[-2:] == ["| a | 1 | 0 |", "| b | 2 | 1 |"]  # columns: naive, stg
+    lines = _not_cleared_lines(trials, [["a", "b"], ["a", "b"]])
+    assert lines[-2:] == ["| a | 2 | 1 | 0 |", "| b | 2 | 2 | 1 |"]  # columns: scenes it was in, naive, stg
+    lines = _not_cleared_lines(trials, [["a", "b"], ["a"]])  # drawn scenes: b was in scene 0 only
+    assert lines[-2:] == ["| a | 2 | 1 | 0 |", "| b | 1 | 1 | 1 |"]
 
 
 def test_scene_in_the_robot_base_frame_plans_with_no_cell_and_a_cell_file_moves_it(tmp_path, capsys):
@@ -121,3 +123,17 @@ def test_plan_writes_the_scene_it_saw(tmp_path, capsys):
     assert main(["plan", str(frame), "--glb", str(tmp_path / "scene.glb"), "--show", str(tmp_path / "scene.png")]) == 0
     assert (tmp_path / "scene.glb").read_bytes()[:4] == b"glTF"
     assert (tmp_path / "scene.png").stat().st_size > 20000 and "debug" in capsys.readouterr().out
+
+
+def test_clutter_summary_counts_success_per_grasp_rated_as_the_robot_loop_executes():
+    from scenegrasp.bench.report import summarise_clutter
+    from scenegrasp_client.motion import MIN_QUALITY
+
+    def trial(quality, success):
+        grasp = None if quality is None else {"quality": quality}
+        return {"planner": "stg", "scene": 0, "object": "a" if success else "", "success": success, "grasp": grasp}
+
+    trials = [trial(MIN_QUALITY - 0.2, False), trial(MIN_QUALITY + 0.1, True), trial(MIN_QUALITY, False), trial(None, False)]
+    summary = summarise_clutter(trials, n_objects=1)["stg"]
+    assert summary["grasp_success_rate"] == 0.25 and summary["executed_success_rate"] == 1 / 3
+    assert summary["rated_executed"] == 2 and summary["rated_success_rate"] == 0.5

@@ -86,7 +86,44 @@ def test_vgn_rounds_try_no_grasp_rated_under_the_robots_minimum_and_count_gsr_pe
     assert pile[0].reason == f"no grasp rated {MIN_QUALITY:g} or more"
     box = run_clutter(RatedLow(objs), objs, scenes=1, mode="box")
     assert box[0].grasp is not None  # the paper's protocol tries the best grasp whatever its rating
+    held = [t for t in box if t.success]
+    assert held and all(t.aimed_at == t.object for t in held)  # a grasp that held was aimed at what it held
     summary = summarise_clutter(trials_to_dicts(pile + box), n_objects=2)["oracle-rated-low"]
     executed = [t.success for t in pile + box if t.grasp is not None]
     assert summary["attempts"] == len(pile) + len(box) and summary["executed"] == len(executed) < summary["attempts"]
     assert summary["executed_success_rate"] == np.mean(executed)
+
+
+def test_clutter_scenes_draw_their_objects_from_a_larger_set():
+    """A set larger than a scene gives each scene its own draw of the objects that fit the
+    gripper, the same for the same seed; a set that fits one scene is every scene's."""
+    from scenegrasp.bench.harness import SCENE_SIZE, clutter_sets
+    from scenegrasp.sim.objects import make_primitive
+
+    objs = [make_primitive(i) for i in range(12)]
+    sets = clutter_sets(objs, 4, seed=0, mode="box")
+    names = [[o.name for o in s] for s in sets]
+    assert all(len(set(n)) == SCENE_SIZE["box"] for n in names) and all(o.fits_gripper for s in sets for o in s)
+    assert names == [[o.name for o in s] for s in clutter_sets(objs, 4, seed=0, mode="box")]
+    assert len({tuple(sorted(n)) for n in names}) > 1
+    assert clutter_sets(objs[:5], 2, seed=0, mode="pile") == [objs[:5]] * 2
+
+
+def test_a_clutter_round_ends_where_the_planner_sees_no_object_and_goes_on_where_it_sees_no_grasp():
+    """Like the robot loop, a round ends at a look whose answer found no object (emptied by the
+    table or segmentation stage) and counts it once; a look that found objects but no grasp
+    (every grasp collides) is an attempt, and the round goes on to its budget."""
+    from scenegrasp.bench.harness import CLUTTER_BUDGET, run_clutter
+
+    class Empty:
+        def __init__(self, stage):
+            self.name, self.empty_stage = f"empty-{stage}", stage
+
+        def plan(self, frame):
+            return []
+
+    objs = [load_ycb(n) for n in ("013_apple", "061_foam_brick")]
+    seen_nothing = run_clutter(Empty("segment"), objs, scenes=1, mode="box")
+    assert len(seen_nothing) == 1 and seen_nothing[0].reason == "no grasp proposed (no object segmented)"
+    no_grasp = run_clutter(Empty("collision"), objs, scenes=1, mode="box")
+    assert len(no_grasp) == CLUTTER_BUDGET and {t.reason for t in no_grasp} == {"no grasp proposed (every grasp collides)"}

@@ -155,7 +155,8 @@ def cmd_bench(args) -> int:
     if kind == "single":
         result = report.write_single(out, all_trials, meta)
     else:
-        meta.update(mode=args.mode, scenes=args.scenes, n_objects=len(objects))
+        sets = harness.clutter_sets(objects, args.scenes, args.seed, args.mode)
+        meta.update(mode=args.mode, scenes=args.scenes, n_objects=len(sets[0]), scene_objects=[[o.name for o in os] for os in sets])
         result = report.write_clutter(out, all_trials, meta)
     print(json.dumps(result["summary"], indent=1))
     print(f"wrote {out}/results.json, report.md and PNGs")

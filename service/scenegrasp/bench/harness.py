@@ -10,7 +10,15 @@ at 45 deg, a budget of 12 grasps, no rotation, clearance rate) and VGN's ("packe
 failures; grasp success rate and declutter rate). In packed and pile, as VGN executes only grasps
 above its detection threshold, the best grasp rated MIN_QUALITY (the robot loop's) or more is
 tried, and the round ends when there is none; the paper's protocol tries the best grasp whatever
-its rating.
+its rating. In every protocol a round also ends when the planner finds no object on the table
+while objects are left: a pipeline answer emptied by the table or segmentation stage
+(SEES_NO_OBJECT), which is where the robot loop stops ("clear"). That look counts as one failed
+attempt, and the objects left count as not cleared.
+
+A set of more objects than a scene holds (SCENE_SIZE, e.g. the val objects) gives each scene its
+own draw of the set's objects that fit the gripper (clutter_sets). Every attempt records the
+object its grasp was aimed at: the one whose surface was nearest the grasp's TCP when the grasp
+was planned. For a grasp that closed on nothing, that is the object it missed.
 """
 
 from __future__ import annotations
@@ -19,12 +27,13 @@ import time
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+import trimesh
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from scenegrasp.bench.planners import Planner
 from scenegrasp.core.cell import Cell
-from scenegrasp.core.geometry import invert, is_identity, make_pose
+from scenegrasp.core.geometry import invert, is_identity, make_pose, transform_points
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
 from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
@@ -35,6 +44,11 @@ from scenegrasp.sim.world import World
 from scenegrasp_client.motion import MIN_QUALITY
 
 CLUTTER_BUDGET, VGN_MAX_FAILURES = 12, 2
+EMPTIED_BY = {"table": "no points above the table in the workspace", "segment": "no object segmented",
+              "complete": "no object completed", "grasp": "no grasp candidate", "collision": "every grasp collides",
+              "reach": "every grasp out of reach"}  # a pipeline answer's empty_stage -> why no grasp was proposed
+SEES_NO_OBJECT = ("table", "segment")  # empty stages where the planner found no object: the robot loop's "clear"
+SCENE_SIZE = {"box": 6, "pile": 5, "packed": 5}  # objects per clutter scene (the paper's box; VGN's pile and packed)
 
 
 @dataclass
@@ -50,6 +64,7 @@ class Trial:
     scene: int = -1
     attempt: int = -1
     grasp: dict | None = None
+    aimed_at: str = ""  # the object nearest the grasp's TCP when it was planned ("" when no grasp was tried)
 
 
 WORLD_FRAMES = ("sim", "base", "random")
@@ -82,11 +97,19 @@ def random_world_change(rng: np.random.Generator) -> np.ndarray:
     return make_pose(turn.as_matrix(), shift)
 
 
+def aimed_at(world: World, pose: np.ndarray) -> str:
+    """The name of the present object whose surface is nearest the TCP of ``pose`` (4, 4), world."""
+    tcp = pose[None, :3, 3]
+    distances = {i: trimesh.proximity.closest_point(world.objects[i].mesh, transform_points(invert(world.object_pose(i)), tcp))[1][0]
+                 for i in world.present()}
+    return world.objects[min(distances, key=distances.get)].name if distances else ""
+
+
 def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool,
-             change: tuple[np.ndarray, Cell], min_quality: float = 0.0) -> tuple[Grasp | None, object, float, float, str]:
+             change: tuple[np.ndarray, Cell], min_quality: float = 0.0) -> tuple[Grasp | None, object, float, float, str, str]:
     """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best
     grasp rated ``min_quality`` or more in the simulator: (grasp, trial result, planning s,
-    trial wall s, why no grasp was tried: "" when one was)."""
+    trial wall s, why no grasp was tried: "" when one was, the object it was aimed at)."""
     w, cell = change
     told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not is_identity(w) else frame
     t0 = time.perf_counter()
@@ -94,11 +117,14 @@ def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool,
     grasps = [g for g in proposed if g.quality >= min_quality]
     planning = time.perf_counter() - t0
     if not grasps:
-        return None, None, planning, 0.0, f"no grasp rated {min_quality:g} or more" if proposed else "no grasp proposed"
+        stage = getattr(planner, "empty_stage", "")  # pipeline planners say which stage left no grasp
+        why = f"no grasp rated {min_quality:g} or more" if proposed else "no grasp proposed" + (f" ({EMPTIED_BY[stage]})" if stage else "")
+        return None, None, planning, 0.0, why, ""
     best = replace(grasps[0], pose=invert(w) @ grasps[0].pose) if told is not frame else grasps[0]
+    target = aimed_at(world, best.pose)
     t1 = time.perf_counter()
     result = run_trial(world, best.pose, best.width, rotate=rotate, remove_on_success=remove)
-    return best, result, planning, time.perf_counter() - t1, ""
+    return best, result, planning, time.perf_counter() - t1, "", target
 
 
 def single_trial_plan(angles: list[float], orientations: int) -> list[tuple[float, float]]:
@@ -128,10 +154,10 @@ def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float]
                 rng = np.random.default_rng([seed, k, int(angle), int(yaw)])
                 frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
                 change = world_change(world_frame, np.random.default_rng([seed, k, int(angle), int(yaw), 1]))
-                grasp, result, planning, wall, why = _execute(world, planner, frame, True, False, change)
+                grasp, result, planning, wall, why, target = _execute(world, planner, frame, True, False, change)
                 trial = Trial(planner.name, obj.name, angle, yaw, bool(result and result.success),
                               result.reason if result else why, planning, wall,
-                              grasp=grasp.to_dict() if grasp else None)
+                              grasp=grasp.to_dict() if grasp else None, aimed_at=target)
                 trials.append(trial)
                 if on_view:
                     on_view(trial, frame, grasp)
@@ -141,15 +167,29 @@ def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float]
     return trials
 
 
+def clutter_sets(objects: list[ObjectModel], scenes: int, seed: int, mode: str) -> list[list[ObjectModel]]:
+    """The objects of each scene: all of ``objects`` when they are SCENE_SIZE[mode] or fewer,
+    else SCENE_SIZE[mode] of those that fit the gripper, drawn for scene s from (seed, s)."""
+    size = SCENE_SIZE[mode]
+    if len(objects) <= size:
+        return [list(objects)] * scenes
+    fitting = [o for o in objects if o.fits_gripper]
+    if len(fitting) < size:
+        raise ValueError(f"{len(fitting)} of the {len(objects)} objects fit the gripper, fewer than the {size} a {mode} scene holds")
+    return [[fitting[k] for k in np.random.default_rng([seed, s]).choice(len(fitting), size, replace=False)] for s in range(scenes)]
+
+
 def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed: int = 0, mode: str = "box",
                 angle: float = 45.0, on_view=None, world_frame: str = "sim", camera: str = "kinect") -> list[Trial]:
     """Clutter rounds; mode "box" follows the paper, "packed"/"pile" follow VGN (see module doc);
-    seen by ``camera``, the planner told of each frame in ``world_frame`` (world_change)."""
+    seen by ``camera``, the planner told of each frame in ``world_frame`` (world_change); the
+    objects of each scene from clutter_sets."""
     intrinsics, sensor = CAMERAS[camera]
     trials = []
     vgn = mode in ("packed", "pile")
+    sets = clutter_sets(objects, scenes, seed, mode)
     for s in tqdm(range(scenes), desc=f"clutter-{mode}/{planner.name}", unit="scene"):
-        world = clutter_scene(objects, seed + s, mode)
+        world = clutter_scene(sets[s], seed + s, mode)
         failures = 0
         with DepthRenderer(world) as renderer:
             for attempt in range(CLUTTER_BUDGET if not vgn else 4 * len(objects)):
@@ -161,14 +201,15 @@ def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed:
                 rng = np.random.default_rng([seed, s, attempt])
                 frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
                 change = world_change(world_frame, np.random.default_rng([seed, s, attempt, 1]))
-                grasp, result, planning, wall, why = _execute(world, planner, frame, False, True, change, MIN_QUALITY if vgn else 0.0)
+                grasp, result, planning, wall, why, target = _execute(world, planner, frame, False, True, change,
+                                                                      MIN_QUALITY if vgn else 0.0)
                 trial = Trial(planner.name, world.objects[result.object_id].name if result and result.object_id is not None else "",
                               angle, 0.0, bool(result and result.success), result.reason if result else why,
-                              planning, wall, scene=s, attempt=attempt, grasp=grasp.to_dict() if grasp else None)
+                              planning, wall, scene=s, attempt=attempt, grasp=grasp.to_dict() if grasp else None, aimed_at=target)
                 trials.append(trial)
                 if on_view:
                     on_view(trial, frame, grasp)
-                if grasp is None and vgn:
+                if grasp is None and (vgn or getattr(planner, "empty_stage", "") in SEES_NO_OBJECT):
                     break
                 failures = 0 if trial.success else failures + 1
                 if vgn and failures >= VGN_MAX_FAILURES:

@@ -105,8 +105,11 @@ class PipelinePlanner:
         self.pipeline = GraspPipeline("cpu", **pipeline_options)
 
     def plan(self, frame: Frame) -> list[Grasp]:
-        return self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_network=self.sag_network,
-                                  cell=frame.cell or SIM_CELL).grasps
+        """The pipeline's grasps; ``empty_stage`` keeps the stage that left none (the answer's diagnostics)."""
+        result = self.pipeline.plan(frame, self.method, max_grasps=20, seed=self.seed, sag_network=self.sag_network,
+                                    cell=frame.cell or SIM_CELL)
+        self.empty_stage = result.diagnostics["empty_stage"]
+        return result.grasps
 
 
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options) -> Planner:

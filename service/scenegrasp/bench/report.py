@@ -20,6 +20,7 @@ from scipy.stats import wilcoxon  # noqa: E402
 from scenegrasp.core import hand  # noqa: E402
 from scenegrasp.core.geometry import invert, transform_points  # noqa: E402
 from scenegrasp.sim.objects import object_names  # noqa: E402
+from scenegrasp_client.motion import MIN_QUALITY  # noqa: E402
 
 PAPER_SINGLE = {"FC-GQ-CNN (paper)": {90: 69.23, 45: 40.00, 30: 49.23, "mean": 46.85},
                 "STG (paper)": {90: 69.23, 45: 66.15, 30: 67.69, "mean": 67.13},
@@ -42,17 +43,20 @@ def summarise_single(trials: list[dict]) -> dict:
 
 def summarise_clutter(trials: list[dict], n_objects: int) -> dict:
     """Per planner: clearance (removed / placed, mean over scenes); grasp success rate per attempt
-    (every look and plan, one that found no grasp to try included) and per executed grasp (VGN's
-    GSR: attempts where a grasp was tried; None when none was)."""
+    (every look and plan, one that found no grasp to try included), per executed grasp (VGN's
+    GSR: attempts where a grasp was tried; None when none was), and per executed grasp rated
+    MIN_QUALITY or more (those the robot loop would execute; None when none was)."""
     out = {}
     for planner in sorted({t["planner"] for t in trials}):
         mine = [t for t in trials if t["planner"] == planner]
         scenes = sorted({t["scene"] for t in mine})
         cleared = [sum(t["success"] for t in mine if t["scene"] == s) / n_objects for s in scenes]
         executed = [t["success"] for t in mine if t["grasp"] is not None]
+        rated = [t["success"] for t in mine if t["grasp"] is not None and t["grasp"]["quality"] >= MIN_QUALITY]
         out[planner] = {"clearance": float(np.mean(cleared)), "mean": float(np.mean(cleared)),
                         "grasp_success_rate": float(np.mean([t["success"] for t in mine])),
                         "executed_success_rate": float(np.mean(executed)) if executed else None,
+                        "rated_success_rate": float(np.mean(rated)) if rated else None, "rated_executed": len(rated),
                         "attempts": len(mine), "executed": len(executed), "scenes": len(scenes), "per_scene_clearance": cleared}
     return out
 
@@ -161,11 +165,14 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
     lines += ["", "| | " + " | ".join(planners) + " |", "|---" * (1 + len(planners)) + "|",
               "| attempts (executed grasps) | " + " | ".join(f"{summary[p]['attempts']} ({summary[p]['executed']})" for p in planners) + " |",
               "| grasp success rate per attempt (%) | " + " | ".join(f"{100 * summary[p]['grasp_success_rate']:.1f}" for p in planners) + " |"]
-    if mode == "box":  # packed and pile show it as GSR above
-        lines += ["| per executed grasp (%) | " + " | ".join(_percent(summary[p]["executed_success_rate"]) for p in planners) + " |"]
+    if mode == "box":  # packed and pile show it as GSR above, and execute only grasps rated MIN_QUALITY or more
+        lines += ["| per executed grasp (%) | " + " | ".join(_percent(summary[p]["executed_success_rate"]) for p in planners) + " |",
+                  f"| per executed grasp rated {MIN_QUALITY:g} or more (%, grasps) | "
+                  + " | ".join(f"{_percent(summary[p]['rated_success_rate'])} ({summary[p]['rated_executed']})" for p in planners) + " |"]
     lines += ["| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
-    lines += _not_cleared_lines(trials, object_names(meta["objects"]), meta["scenes"])
-    lines += _failure_lines(trials) + _wilcoxon_lines(tests, "scenes")
+    scene_objects = meta.get("scene_objects") or [[Path(n).stem for n in object_names(meta["objects"])]] * meta["scenes"]
+    lines += _not_cleared_lines(trials, scene_objects)
+    lines += _failure_lines(trials) + _aimed_at_lines(trials) + _wilcoxon_lines(tests, "scenes")
     lines += ["", "![per scene](per_scene.png)", ""] + [f"![{p.name}]({p.name})" for p in sorted(out.glob("view_*.png"))]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return result
@@ -180,15 +187,21 @@ def _timing(trials: list[dict]) -> dict:
     return out
 
 
-def _not_cleared_lines(trials: list[dict], names: list[str], scenes: int) -> list[str]:
-    """A table of how many scenes each object was not grasped in, per planner."""
+def _not_cleared_lines(trials: list[dict], scene_objects: list[list[str]], rows: int = 15) -> list[str]:
+    """A table of how many of the scenes an object was in it was not grasped in, per planner
+    (``scene_objects``: the objects' names in each scene); the ``rows`` objects left most often
+    where the scenes hold more objects than that."""
     planners = sorted({t["planner"] for t in trials})
-    lines = ["", f"## Objects not cleared (scenes out of {scenes})", "", "| object | " + " | ".join(planners) + " |",
-             "|---" * (1 + len(planners)) + "|"]
-    for name in (Path(n).stem for n in names):  # a folder SPEC names files; their objects are named by stem
-        left = [scenes - len({t["scene"] for t in trials if t["planner"] == p and t["success"] and t["object"] == name})
-                for p in planners]
-        lines.append(f"| {name} | " + " | ".join(map(str, left)) + " |")
+    names = sorted({n for objects in scene_objects for n in objects})
+    left = {n: [sum(n in objects and not any(t["planner"] == p and t["success"] and t["scene"] == s and t["object"] == n for t in trials)
+                    for s, objects in enumerate(scene_objects)) for p in planners] for n in names}
+    shown = sorted(names, key=lambda n: -sum(left[n]))[:rows] if len(names) > rows else names
+    lines = ["", "## Objects not cleared (scenes, out of the scenes the object was in)", "",
+             "| object | in scenes | " + " | ".join(planners) + " |", "|---" * (2 + len(planners)) + "|"]
+    lines += [f"| {n} | {sum(n in objects for objects in scene_objects)} | " + " | ".join(map(str, left[n])) + " |" for n in shown]
+    unshown = [n for n in names if n not in shown]
+    if unshown:
+        lines.append(f"\n{len(unshown)} other objects not shown ({sum(not any(left[n]) for n in unshown)} of them cleared by every planner).")
     return lines
 
 
@@ -199,6 +212,19 @@ def _failure_lines(trials: list[dict]) -> list[str]:
             reasons[(t["planner"], t["reason"])] += 1
     lines = ["", "## Failures by cause", "", "| planner | cause | trials |", "|---|---|---|"]
     return lines + [f"| {p} | {r} | {n} |" for (p, r), n in sorted(reasons.items())]
+
+
+def _aimed_at_lines(trials: list[dict], rows: int = 15) -> list[str]:
+    """Failed attempts with a grasp, by the object the grasp was aimed at and the cause, most first."""
+    counts = defaultdict(int)
+    for t in trials:
+        if not t["success"] and t.get("aimed_at"):
+            counts[(t["planner"], t["aimed_at"], t["reason"])] += 1
+    if not counts:
+        return []
+    lines = ["", "## Failed attempts by the object aimed at", "", "| planner | object aimed at | cause | attempts |", "|---|---|---|---|"]
+    top = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:rows]
+    return lines + [f"| {p} | {o} | {r} | {n} |" for (p, o, r), n in top]
 
 
 def _wilcoxon_lines(tests: list[dict], unit: str) -> list[str]:
