@@ -3,5 +3,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-.venv/bin/ruff check service client tests
+.venv/bin/ruff check service client tests scripts
 exec .venv/bin/python -m pytest -q "$@"
