@@ -192,7 +192,7 @@ def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed:
         world = clutter_scene(sets[s], seed + s, mode)
         failures = 0
         with DepthRenderer(world) as renderer:
-            for attempt in range(CLUTTER_BUDGET if not vgn else 4 * len(objects)):
+            for attempt in range(CLUTTER_BUDGET if not vgn else 4 * len(sets[s])):
                 for i in world.present():  # objects that fell off the table are out
                     if world.object_pose(i)[2, 3] < -0.05:
                         world.remove_object(i)
