@@ -3,6 +3,7 @@
 The whole-stack test runs three processes (planner, cell, robot loop) as `bench cell` does.
 """
 
+import os
 import re
 
 import numpy as np
@@ -55,6 +56,9 @@ def test_moves_report_arrival_and_the_hand_camera_follows_the_hand(cell_and_arm)
     assert re.fullmatch(r"joint move: stopped \d\.\d{3} rad from the target joints", arm.last_error)
     arm.move_home()  # and the arm comes back from where it stopped
     assert np.allclose(arm.joints(), arm.home_joints, atol=0.02)
+    # libfranka raised this thread to SCHED_FIFO 99 for each motion; off a real-time robot PC the arm
+    # puts it back, so that what the thread starts later (torch's threads, servers) does not inherit it
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
 @pytest.mark.parametrize("robot", ["panda", "fr3"])

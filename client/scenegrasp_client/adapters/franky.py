@@ -32,6 +32,7 @@ fault raises ArmError.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -87,6 +88,8 @@ class FrankyArm:
             self.max_width = min(MAX_OPENING, self.gripper.max_width or MAX_OPENING)
         except self._faults as exc:
             raise ArmError(f"cannot connect to the robot at {host}: {exc}") from exc
+        finally:
+            self._scheduling_back()
         self.held_width_max = 0.0  # m, the widest finger stance that counts as held (set by each close)
         self.reset_diagnostics()
 
@@ -119,7 +122,10 @@ class FrankyArm:
         """Run ``motion``; ``miss()`` says how far from its target the arm stands ("" if arrived).
         A failure's reason, prefixed by ``what``, goes to ``errors``."""
         try:
-            self.robot.move(motion)
+            try:
+                self.robot.move(motion)
+            finally:
+                self._scheduling_back()
             self._wait_still()
             error = miss()
         except self.franky.ControlException as exc:
@@ -133,6 +139,15 @@ class FrankyArm:
         if error:
             self.errors.append(f"{what}: {error}")
         return not error
+
+    def _scheduling_back(self) -> None:
+        """Without ``realtime`` (simulation), put the calling thread back on the ordinary scheduler.
+        libfranka raises the thread that runs a motion to SCHED_FIFO 99 whenever it may, even with
+        RealtimeConfig.Ignore (here: as root). Threads and processes that thread starts later
+        inherit that priority (torch's threads, a server's process). Spinning at FIFO 99 on two
+        cores, they starved everything else: a test's server hung for 15 minutes."""
+        if not self.settings.realtime and os.sched_getscheduler(0) != os.SCHED_OTHER:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
     def _recover(self) -> None:
         try:
