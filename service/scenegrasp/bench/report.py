@@ -193,8 +193,9 @@ def _not_cleared_lines(trials: list[dict], scene_objects: list[list[str]], rows:
     where the scenes hold more objects than that."""
     planners = sorted({t["planner"] for t in trials})
     names = sorted({n for objects in scene_objects for n in objects})
-    left = {n: [sum(n in objects and not any(t["planner"] == p and t["success"] and t["scene"] == s and t["object"] == n for t in trials)
-                    for s, objects in enumerate(scene_objects)) for p in planners] for n in names}
+    cleared = {(t["planner"], t["scene"], t["object"]) for t in trials if t["success"]}
+    left = {n: [sum(n in objects and (p, s, n) not in cleared for s, objects in enumerate(scene_objects)) for p in planners]
+            for n in names}
     shown = sorted(names, key=lambda n: -sum(left[n]))[:rows] if len(names) > rows else names
     lines = ["", "## Objects not cleared (scenes, out of the scenes the object was in)", "",
              "| object | in scenes | " + " | ".join(planners) + " |", "|---" * (2 + len(planners)) + "|"]
