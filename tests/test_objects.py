@@ -28,11 +28,17 @@ def test_ycb_object_is_metric_with_mass_and_convex_pieces():
 
 
 def test_train_and_val_are_disjoint_and_fixed():
-    train, val = objects.train_val_split(objects.train_pool())
+    train, val = objects.object_names("train"), objects.object_names("val")
     assert not set(train) & set(val)
-    assert len(val) == pytest.approx(0.1 * (len(train) + len(val)), abs=1)
-    assert (train, val) == objects.train_val_split(objects.train_pool())
+    assert len(val) == pytest.approx(0.1 * (len(train) + len(val)), abs=len(objects.FAMILIES) + 1)
+    assert (train, val) == (objects.object_names("train"), objects.object_names("val"))
     assert not any(n.startswith("0") for n in train + val)  # no YCB object in train
+    first_val = objects.train_val_split(objects.train_pool())[1]
+    assert [n for n in val if not n.startswith("shape_")] == first_val  # the shape families left the first split alone
+    for family in objects.FAMILIES:  # each family is in both, about a tenth of it in val
+        in_val = [n for n in val if n.startswith(f"shape_{family}_")]
+        assert len(in_val) == round(0.1 * objects.SHAPES_PER_FAMILY)
+        assert any(n.startswith(f"shape_{family}_") for n in train)
 
 
 def test_random_urdf_with_nan_vertices_is_dropped_and_others_fit_the_gripper():
@@ -50,7 +56,7 @@ def test_primitives_are_deterministic_and_household_sized():
 
 
 def test_household_shapes_are_deterministic_watertight_and_their_pieces_fill_them():
-    assert len(objects.object_names("shapes")) == len(objects.FAMILIES) * objects.SHAPES_PER_FAMILY
+    assert objects.object_names("shapes") == [n for n in objects.object_names("val") if n.startswith("shape_")]
     with pytest.raises(ValueError, match="unknown shape family 'vase'"):
         objects.make_household_shape("vase", 0)
     for family in objects.FAMILIES:

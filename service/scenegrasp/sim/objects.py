@@ -40,7 +40,7 @@ YCB_MASS = {"004_sugar_box": 0.514, "005_tomato_soup_can": 0.349, "006_mustard_b
 DENSITY = 400.0  # kg/m^3, a household average (cardboard, plastic, fruit)
 FRICTION = 0.6  # sliding friction of object surfaces in simulation
 VAL_FRACTION = 0.1  # fixed, seeded part of train held out for model selection
-SHAPES_PER_FAMILY = 50  # objects of each shapes.FAMILIES family in the `shapes` set
+SHAPES_PER_FAMILY = 100  # objects of each shapes.FAMILIES family, split into train and val like the others
 
 
 @dataclass
@@ -214,8 +214,20 @@ def train_val_split(names: list[str], seed: int = 0) -> tuple[list[str], list[st
 
 
 def train_pool(n_primitives: int = 500) -> list[str]:
-    """Names of every train-set candidate: random_urdfs 000-999 and ``n_primitives`` primitives."""
+    """Names of the first train-set candidates: random_urdfs 000-999 and ``n_primitives`` primitives."""
     return [f"random_{i:03d}" for i in range(1000)] + [f"primitive_{i:04d}" for i in range(n_primitives)]
+
+
+def shape_names(family: str) -> list[str]:
+    """The SHAPES_PER_FAMILY household shapes of ``family`` (shapes.FAMILIES)."""
+    return [f"shape_{family}_{i:04d}" for i in range(SHAPES_PER_FAMILY)]
+
+
+def split(spec: str) -> list[str]:
+    """``train`` or ``val``: the seeded split of train_pool, then that of each shape family on its
+    own (so adding the families left the first split, and every val figure on it, as it was)."""
+    parts = [train_val_split(train_pool())] + [train_val_split(shape_names(f)) for f in FAMILIES]
+    return [name for train, val in parts for name in (train if spec == "train" else val)]
 
 
 def load_by_name(name: str) -> ObjectModel | None:
@@ -231,16 +243,16 @@ def load_by_name(name: str) -> ObjectModel | None:
 
 
 def object_names(spec: str) -> list[str]:
-    """Object names for a SPEC: dev, dev-clutter, train, val, shapes, ycb:A,B or a folder (file paths)."""
+    """Object names for a SPEC: dev, dev-clutter, train, val, shapes (the val part of the shape
+    families), ycb:A,B or a folder (file paths)."""
     if spec == "dev":
         return list(DEV_SINGLE)
     if spec == "dev-clutter":
         return list(DEV_CLUTTER)
     if spec in ("train", "val"):
-        train, val = train_val_split(train_pool())
-        return train if spec == "train" else val
+        return split(spec)
     if spec == "shapes":
-        return [f"shape_{family}_{i:04d}" for family in FAMILIES for i in range(SHAPES_PER_FAMILY)]
+        return [name for name in split("val") if name.startswith("shape_")]
     if spec.startswith("ycb:"):
         names = [n.strip() for n in spec[4:].split(",") if n.strip()]
         if not names:
