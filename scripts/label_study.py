@@ -9,10 +9,12 @@ true mesh at the unperturbed pose:
 
 - quality: probability of force closure (the current label);
 - com_arm_m: distance of the object's centre of mass from the line through the two contacts;
-- gravity_torque_nm: the object's weight times that lever, about the contact line, with the
-  grasp lifted as executed (approach turned to the trial's lift);
-- pad_offset_m: the contact patch's centre from the middle of the pad, along the finger;
-- patch_fraction: share of the pad's ray grid that touches within PATCH_DEPTH (contact area);
+- gravity_torque_nm: the torque of the object's weight (world -z) about the contact line at the
+  grasp pose (the lift is a translation, so it holds while lifting);
+- pad_offset_m: the farther of the two contact patches' centres from the middle of its pad, along
+  the finger;
+- patch_fraction: the smaller of the two pads' shares of their ray grid that touch within
+  PATCH_DEPTH (contact area);
 - cone_margin_rad: the smaller of the two contacts' angles inside their friction cone (mu 0.5);
 - width_m, mass_kg.
 
