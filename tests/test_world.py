@@ -96,14 +96,18 @@ def test_vgn_rounds_try_no_grasp_rated_under_the_robots_minimum_and_count_gsr_pe
 
 def test_clutter_scenes_draw_their_objects_from_a_larger_set():
     """A set larger than a scene gives each scene its own draw of the objects that fit the
-    gripper, the same for the same seed; a set that fits one scene is every scene's."""
+    gripper and the clutter box, the same for the same seed; a set that fits one scene is every scene's."""
     from scenegrasp.bench.harness import SCENE_SIZE, clutter_sets
-    from scenegrasp.sim.objects import make_primitive
+    from scenegrasp.sim.objects import make_household_shape, make_primitive
+    from scenegrasp.sim.world import BOX_HALF
 
-    objs = [make_primitive(i) for i in range(12)]
+    too_long = make_household_shape("box", 16)  # 7 x 19 x 23 cm: fits the stroke, not the 22 cm box
+    assert too_long.fits_gripper and max(too_long.mesh.extents) > 2 * BOX_HALF
+    objs = [make_primitive(i) for i in range(12)] + [too_long] * 20
     sets = clutter_sets(objs, 4, seed=0, mode="box")
     names = [[o.name for o in s] for s in sets]
     assert all(len(set(n)) == SCENE_SIZE["box"] for n in names) and all(o.fits_gripper for s in sets for o in s)
+    assert too_long.name not in {n for s in names for n in s}
     assert names == [[o.name for o in s] for s in clutter_sets(objs, 4, seed=0, mode="box")]
     assert len({tuple(sorted(n)) for n in names}) > 1
     assert clutter_sets(objs[:5], 2, seed=0, mode="pile") == [objs[:5]] * 2
