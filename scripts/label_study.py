@@ -13,9 +13,10 @@ true mesh at the unperturbed pose:
   grasp pose (the lift is a translation, so it holds while lifting);
 - pad_offset_m: the farther of the two contact patches' centres from the middle of its pad, along
   the finger;
-- patch_fraction: the smaller of the two pads' shares of their ray grid that touch within
-  PATCH_DEPTH (contact area);
-- cone_margin_rad: the smaller of the two contacts' angles inside their friction cone (mu 0.5);
+- patch_fraction: the smaller of the two pads' shares of their ray grid in the contact patch
+  (analytic.close_jaws: within PATCH_DEPTH of the first touch; contact area);
+- cone_margin_rad: the smaller of the two contacts' angles inside their friction cone (mu
+  analytic.FRICTION_MEAN, 0.5);
 - width_m, mass_kg.
 
 Then prints, for each term, the ROC AUC of "held" against it among grasps that closed on the
@@ -43,7 +44,7 @@ GRAVITY = 9.81
 
 def terms(scene: analytic.SceneGeometry, poses: np.ndarray, com: np.ndarray, mass: float) -> dict[str, np.ndarray]:
     """Candidate label terms of ``poses`` (G, 4, 4) on the one-mesh ``scene``; com (3,) m, mass kg."""
-    points, normals, _ = analytic.close_jaws(scene, poses)
+    points, normals, _, patch_share = analytic.close_jaws(scene, poses)
     line = points[:, 1] - points[:, 0]
     axis = line / np.maximum(np.linalg.norm(line, axis=1, keepdims=True), 1e-9)
     rel = com - points[:, 0]
@@ -52,26 +53,9 @@ def terms(scene: analytic.SceneGeometry, poses: np.ndarray, com: np.ndarray, mas
     mid_z = hand.FINGERTIP_BEYOND_TCP - hand.PAD_LENGTH / 2
     local = np.einsum("gji,gkj->gki", poses[:, :3, :3], points - poses[:, None, :3, 3])  # contacts in the TCP frame
     cos = np.stack([np.sum(-normals[:, 0] * axis, axis=1), np.sum(normals[:, 1] * axis, axis=1)], axis=1)
-    margin = np.arctan(0.5) - np.arccos(np.clip(cos, -1, 1))
+    margin = np.arctan(analytic.FRICTION_MEAN) - np.arccos(np.clip(cos, -1, 1))
     return {"com_arm_m": arm, "gravity_torque_nm": torque, "pad_offset_m": np.abs(local[:, :, 2] - mid_z).max(axis=1),
-            "cone_margin_rad": margin.min(axis=1)}
-
-
-def patch_fraction(scene: analytic.SceneGeometry, poses: np.ndarray) -> np.ndarray:
-    """(G,) the smaller of the two pads' shares of rays that stop within PATCH_DEPTH of its first touch."""
-    xs = np.linspace(-hand.FINGER_WIDTH / 3, hand.FINGER_WIDTH / 3, analytic.PAD_GRID)
-    zs = np.linspace(hand.FINGERTIP_BEYOND_TCP - 0.004, hand.FINGERTIP_BEYOND_TCP - hand.PAD_LENGTH + 0.004, analytic.PAD_GRID)
-    pad = np.array([[x, 0.0, z] for x in xs for z in zs])
-    shares = []
-    for side in (+1, -1):
-        start = pad + np.array([0.0, side * hand.MAX_OPENING / 2, 0.0])
-        origins = np.einsum("gij,pj->gpi", poses[:, :3, :3], start) + poses[:, None, :3, 3]
-        direction = np.broadcast_to(-side * poses[:, None, :3, 1], origins.shape)
-        t, _, _ = scene.cast(origins.reshape(-1, 3), np.ascontiguousarray(direction).reshape(-1, 3))
-        t = np.where(t <= hand.MAX_OPENING, t, np.inf).reshape(len(poses), -1)
-        first = t.min(axis=1, keepdims=True)
-        shares.append(((t <= first + analytic.PATCH_DEPTH) & np.isfinite(t)).mean(axis=1))
-    return np.minimum(*shares)
+            "patch_fraction": patch_share.min(axis=1), "cone_margin_rad": margin.min(axis=1)}
 
 
 def auc(score: np.ndarray, label: np.ndarray) -> float:
@@ -114,14 +98,13 @@ def main() -> None:
             scene = analytic.SceneGeometry([mesh])
             poses = grasps.poses[pick]
             found = terms(scene, poses, centres_of_mass([mesh])[0], obj.mass)
-            share = patch_fraction(scene, poses)
             for j, g in enumerate(pick):
                 world.reset()
                 world.park_hand()
                 place_single(world, 0, np.deg2rad(yaw))
                 result = run_trial(world, grasps.poses[g], grasps.widths[g])
                 values = {"quality": grasps.quality[g], "width_m": grasps.widths[g], "mass_kg": obj.mass,
-                          "patch_fraction": share[j], **{key: v[j] for key, v in found.items()}}
+                          **{key: v[j] for key, v in found.items()}}
                 rows.append({"object": obj.name, "yaw": yaw, "reason": result.reason, "held": result.success,
                              **{key: round(float(v), 5) for key, v in values.items()}})
     with open(args.out, "w") as f:

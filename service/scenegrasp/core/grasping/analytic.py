@@ -151,11 +151,12 @@ def collision_free(scene: SceneGeometry, poses: np.ndarray) -> np.ndarray:
     return free
 
 
-def close_jaws(scene: SceneGeometry, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def close_jaws(scene: SceneGeometry, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Contacts of both fingers closing from full stroke at ``poses`` (G, 4, 4).
 
-    Returns contact points (G, 2, 3), outward surface normals there (G, 2, 3) and a (G,) mask of
-    grasps where both fingers touch something before meeting.
+    Returns contact points (G, 2, 3), outward surface normals there (G, 2, 3), a (G,) mask of
+    grasps where both fingers touch something before meeting, and each pad's share of its
+    PAD_GRID x PAD_GRID rays in the contact patch (G, 2).
     """
     g = len(poses)
     xs = np.linspace(-hand.FINGER_WIDTH / 3, hand.FINGER_WIDTH / 3, PAD_GRID)
@@ -164,6 +165,7 @@ def close_jaws(scene: SceneGeometry, poses: np.ndarray) -> tuple[np.ndarray, np.
     points = np.zeros((g, 2, 3))
     normals = np.zeros((g, 2, 3))
     ok = np.ones(g, bool)
+    patch_share = np.zeros((g, 2))
     for k, side in enumerate((+1, -1)):
         start = pad + np.array([0.0, side * hand.MAX_OPENING / 2, 0.0])
         origins = np.einsum("gij,pj->gpi", poses[:, :3, :3], start) + poses[:, None, :3, 3]
@@ -174,11 +176,12 @@ def close_jaws(scene: SceneGeometry, poses: np.ndarray) -> tuple[np.ndarray, np.
         ok &= np.isfinite(first)
         # the contact patch: every ray that stops within PATCH_DEPTH of the first touch
         patch = (t <= first[:, None] + PATCH_DEPTH) & np.isfinite(t)
+        patch_share[:, k] = patch.mean(axis=1)
         weight = patch / np.maximum(patch.sum(axis=1, keepdims=True), 1)
         points[:, k] = np.einsum("gp,gpi->gi", weight, hit.reshape(g, -1, 3))
         mean_normal = np.einsum("gp,gpi->gi", weight, nrm.reshape(g, -1, 3))
         normals[:, k] = mean_normal / np.maximum(np.linalg.norm(mean_normal, axis=1, keepdims=True), 1e-9)
-    return points, normals, ok
+    return points, normals, ok, patch_share
 
 
 def force_closure(points: np.ndarray, normals: np.ndarray, mu: np.ndarray) -> np.ndarray:
@@ -207,7 +210,7 @@ def robust_quality(scene: SceneGeometry, poses: np.ndarray, rng: np.random.Gener
     if len(poses) == 0:
         return np.zeros(0)
     perturbed = perturb(poses, rng, samples)
-    points, normals, touching = close_jaws(scene, perturbed)
+    points, normals, touching, _ = close_jaws(scene, perturbed)
     mu = np.clip(rng.normal(FRICTION_MEAN, FRICTION_SIGMA, len(perturbed)), 0.05, None)
     closed = force_closure(points, normals, mu) & touching
     return closed.reshape(len(poses), samples).mean(axis=1)
