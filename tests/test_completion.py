@@ -144,3 +144,13 @@ def test_shipped_weights_reproduce_their_card():
     metrics = completion_train.fast_check("completion", c["objects"], c["seed"], c["views_per_object"], c["samples"])
     assert abs(metrics["network"]["iou"] - c["network_iou"]) < 0.01
     assert abs(metrics["network"]["chamfer_mm"] - c["network_chamfer_mm"]) < 0.2
+
+
+def test_model_cards_record_the_command_run_as_the_cli_or_its_module(monkeypatch):
+    from scenegrasp.training.steps import provenance
+    args = ["train", "completion", "--name", "x"]
+    for program in ("/usr/bin/scenegrasp", "/repo/service/scenegrasp/cli.py"):
+        monkeypatch.setattr("sys.argv", [program, *args])
+        assert provenance(2)["command"] == "scenegrasp train completion --name x"
+    monkeypatch.setattr("sys.argv", ["/usr/bin/pytest", *args])
+    assert provenance(2)["command"] == ""
