@@ -98,11 +98,11 @@ def test_clutter_scenes_draw_their_objects_from_a_larger_set():
     """A set larger than a scene gives each scene its own draw of the objects that fit the
     gripper and the clutter box, the same for the same seed; a set that fits one scene is every scene's."""
     from scenegrasp.bench.harness import SCENE_SIZE, clutter_sets
-    from scenegrasp.sim.objects import make_household_shape, make_primitive
+    from scenegrasp.sim.objects import make_household_shape, make_primitive, oriented_extents
     from scenegrasp.sim.world import BOX_HALF
 
     too_long = make_household_shape("box", 16)  # 7 x 19 x 23 cm: fits the stroke, not the 22 cm box
-    assert too_long.fits_gripper and max(too_long.mesh.extents) > 2 * BOX_HALF
+    assert too_long.fits_gripper and max(oriented_extents(too_long.mesh)) > 2 * BOX_HALF
     objs = [make_primitive(i) for i in range(12)] + [too_long] * 20
     sets = clutter_sets(objs, 4, seed=0, mode="box")
     names = [[o.name for o in s] for s in sets]

@@ -37,7 +37,7 @@ from scenegrasp.core.geometry import invert, is_identity, make_pose, transform_p
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
 from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
-from scenegrasp.sim.objects import ObjectModel
+from scenegrasp.sim.objects import ObjectModel, oriented_extents
 from scenegrasp.sim.scenes import CAMERAS, PAPER_YAWS_DEG, capture, clutter_scene, place_single
 from scenegrasp.sim.trial import run_trial
 from scenegrasp.sim.world import BOX_HALF, World
@@ -169,13 +169,13 @@ def run_single(planner: Planner, objects: list[ObjectModel], angles: list[float]
 
 def clutter_sets(objects: list[ObjectModel], scenes: int, seed: int, mode: str) -> list[list[ObjectModel]]:
     """The objects of each scene: all of ``objects`` when they are SCENE_SIZE[mode] or fewer,
-    else SCENE_SIZE[mode] of those that fit the gripper and the clutter box (every side shorter
-    than its inner width: a 23 cm box among the val shapes left no scene of 6 inside the
-    workspace), drawn for scene s from (seed, s)."""
+    else SCENE_SIZE[mode] of those that fit the gripper and the clutter box (every side of the
+    oriented bounding box, as for the gripper, shorter than the box's inner width: a 23 cm box
+    among the val shapes left no scene of 6 inside the workspace), drawn for scene s from (seed, s)."""
     size = SCENE_SIZE[mode]
     if len(objects) <= size:
         return [list(objects)] * scenes
-    fitting = [o for o in objects if o.fits_gripper and np.max(o.mesh.extents) < 2 * BOX_HALF]
+    fitting = [o for o in objects if o.fits_gripper and np.max(oriented_extents(o.mesh)) < 2 * BOX_HALF]
     if len(fitting) < size:
         raise ValueError(f"{len(fitting)} of the {len(objects)} objects fit the gripper and the clutter box, fewer than the {size} a {mode} scene holds")
     return [[fitting[k] for k in np.random.default_rng([seed, s]).choice(len(fitting), size, replace=False)] for s in range(scenes)]
