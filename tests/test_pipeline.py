@@ -10,7 +10,7 @@ from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make
 from scenegrasp.core.geometry import is_rigid
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp, grasp_frames, top_down_pose
-from scenegrasp.core.grasping.ranking import TCP_OFFSET, ArmReach, rank
+from scenegrasp.core.grasping.ranking import TCP_OFFSET, ArmReach, order_by_samples, rank, sample_support
 from scenegrasp.core.views import render_views, view_poses
 from scenegrasp.sim.cell import SIM_BASE
 
@@ -138,6 +138,27 @@ def test_rank_drops_colliding_and_unreachable_grasps(reach):
     assert [g.quality for g in rank([good, far], None, None, 1)] == [far.quality]  # nothing checked: best quality first
 
 
+def test_sample_support_counts_the_sampled_shapes_a_grasp_holds_on():
+    across = Grasp(top_down_pose(np.array([0, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.5, object_id=1)
+    beside = Grasp(top_down_pose(np.array([0.2, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.9, object_id=1)  # nothing between the jaws
+    wide = _box(size=0.09)  # a sample wider than the stroke: the fingers come down on it
+    other = Grasp(top_down_pose(np.array([0.5, 0, 0.035]), np.array([1.0, 0])), 0.06, 0.7, object_id=2)
+    support = sample_support([across, beside, other], {1: _box(), 2: _box(0.5)}, {1: [_box(), _box(), wide, None]})
+    assert support.tolist() == [0.5, 0.0, 1.0]  # held on 2 of 4 samples; never; object 2 has no samples
+    neighbour = {1: _box(), 2: _box(0.06)}  # another object's mean shape where a finger comes down
+    assert sample_support([across], neighbour, {1: [_box()]}).tolist() == [0.0]
+
+
+def test_order_by_samples_puts_supported_grasps_first():
+    grasps = [Grasp(np.eye(4), 0.05, q) for q in (0.9, 0.8, 0.7, 0.6)]
+    support = np.array([0.5, 1 / 6, 1.0, 0.5])
+    assert [g.quality for g in order_by_samples(grasps, support, "mean")] == [0.9, 0.8, 0.7, 0.6]
+    assert [g.quality for g in order_by_samples(grasps, support, "support")] == [0.7, 0.9, 0.6, 0.8]
+    assert [g.quality for g in order_by_samples(grasps, support, "majority")] == [0.7, 0.9, 0.8, 0.6]
+    with pytest.raises(ValueError, match="unknown sample order 'best'"):
+        order_by_samples(grasps, support, "best")
+
+
 def test_checking_best_first_in_batches_keeps_the_answer_of_checking_all(reach, monkeypatch):
     """rank stops checking once max_grasps passed; on a grid of grasps over and around a box (some
     colliding, some out of reach) its answer is the full check's, grasp for grasp."""
@@ -215,3 +236,30 @@ def test_plan_seeds_itself_and_leaves_its_answer_alone():
     assert len(first.objects) == 1 and first.objects[0].point_count > 1000
     with pytest.raises(dataclasses.FrozenInstanceError):
         first.objects[0].bounds = []
+
+
+def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_grasps():
+    from pathlib import Path
+
+    from scenegrasp.core.completion.complete import SAMPLES, sample_meshes
+    from scenegrasp.core.frame import Frame
+    from scenegrasp.core.perception import locate, segment
+    from scenegrasp.core.pipeline import GraspPipeline
+
+    frame = Frame.load(Path(__file__).parent / "data" / "mustard_45.npz")
+    pipeline = GraspPipeline("cpu")
+    located = locate(frame, frame.cell)
+    region = segment(located.points, frame.camera_pose[:3, 3])[0]
+    completion = pipeline.completer.complete([located.points[region]], frame.camera_pose, seed=3)[0]
+    assert completion.samples.shape == (SAMPLES,) + completion.mean.shape
+    assert np.allclose(completion.samples.astype(np.float32).mean(axis=0), completion.mean, atol=2e-3)  # float16 samples
+    shapes = sample_meshes(completion, frame.camera_pose)
+    assert len(shapes) == SAMPLES and all(abs(s.volume / completion.mesh.volume - 1) < 0.2 for s in shapes)
+    assert len({round(s.volume, 9) for s in shapes}) == SAMPLES  # each dropout mask its own shape
+
+    by_mean = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
+    pipeline.sample_order = "support"
+    by_support = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
+    assert len(by_mean) > 3 and sorted(g.quality for g in by_mean) == sorted(g.quality for g in by_support)
+    with pytest.raises(ValueError, match="unknown sample order 'best'"):
+        GraspPipeline("cpu", sample_order="best")

@@ -8,6 +8,7 @@ import os
 import sys
 from pathlib import Path
 
+from scenegrasp.core.grasping.ranking import SAMPLE_ORDERS
 from scenegrasp.core.precision import DEFAULT_PRECISION
 from scenegrasp_client.robot_loop import CAMERA_MODES
 
@@ -142,7 +143,8 @@ def cmd_bench(args) -> int:
     from scenegrasp.core.precision import resolve_precision
 
     for name in args.planner.split(","):
-        planner = make_planner(name, objects, args.seed, precision=args.precision, mc_samples=args.mc_samples)
+        planner = make_planner(name, objects, args.seed, precision=args.precision, mc_samples=args.mc_samples,
+                               sample_order=args.sample_order)
         if kind == "single":
             trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view, args.world_frame, args.camera)
         else:
@@ -151,7 +153,8 @@ def cmd_bench(args) -> int:
         all_trials = [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
     meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
             "world_frame": args.world_frame, "camera": args.camera,
-            "precision": resolve_precision(args.precision, "cpu"), "mc_samples": args.mc_samples}  # the format the planners ran in
+            "precision": resolve_precision(args.precision, "cpu"), "mc_samples": args.mc_samples,
+            "sample_order": args.sample_order}  # the format the planners ran in
     if kind == "single":
         result = report.write_single(out, all_trials, meta)
     else:
@@ -354,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="single, clutter, latency: the networks' number format (fp32, bf16, mixed, auto; core/precision.py)")
     p.add_argument("--mc-samples", type=int, default=None, help="single, clutter: Monte-Carlo dropout samples of the completion "
                    "(default: the pipeline's)")
+    p.add_argument("--sample-order", default="mean", choices=SAMPLE_ORDERS,
+                   help="single, clutter: reorder stg's and sag's ranked grasps by their support across the Monte-Carlo "
+                        "samples (core/grasping/ranking.py; mean: not at all)")
     p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
     p.add_argument("--clutter", type=int, default=0, help="cell: objects per scene drawn from --objects (0: one object per trial)")
     p.add_argument("--dynamics", type=float, default=0.5, help="cell: the arm's relative dynamics factor")

@@ -114,7 +114,7 @@ class PipelinePlanner:
 
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options) -> Planner:
     """The benchmark planner ``name``; ``pipeline_options`` go to the pipeline's planners
-    (GraspPipeline: precision, mc_samples)."""
+    (GraspPipeline: precision, mc_samples, sample_order)."""
     if name == "oracle":
         return OraclePlanner(objects, seed)
     if name == "naive":

@@ -25,13 +25,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from scenegrasp.core.cell import Cell
-from scenegrasp.core.completion.complete import Completion, spread_at
+from scenegrasp.core.completion.complete import Completion, sample_meshes, spread_at
 from scenegrasp.core.debug_scene import glb, planner_scene
 from scenegrasp.core.frame import Frame
 from scenegrasp.core.geometry import invert, is_identity, transform_points
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
-from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, rank
+from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, order_by_samples, rank, sample_support
 from scenegrasp.core.perception import Located, locate, segment, touching_groups
 from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 from scenegrasp.core.views import render_views
@@ -121,11 +121,13 @@ class GraspPipeline:
     ``mc_samples`` Monte-Carlo samples (default: complete.SAMPLES). Building one limits the
     process's OpenBLAS to one thread (``_one_blas_thread``). ``cell`` is the
     cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot
-    base frame and the table is estimated)."""
+    base frame and the table is estimated). ``sample_order`` (ranking.SAMPLE_ORDERS): how the
+    ranked grasps of stg and sag are reordered by their support across the Monte-Carlo samples
+    ("mean": not at all)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
                  completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
-                 precision: str = DEFAULT_PRECISION, mc_samples: int | None = None):
+                 precision: str = DEFAULT_PRECISION, mc_samples: int | None = None, sample_order: str = "mean"):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
 
@@ -143,6 +145,8 @@ class GraspPipeline:
             self.completer = None
         self.cell = cell or Cell()
         self.check_reach = check_reach
+        order_by_samples([], np.zeros(0), sample_order)  # an unknown order fails here, not in a plan
+        self.sample_order = sample_order
         self._arms: dict[str, ArmReach] = {}
         self.model = {"gqcnn_top": top_model, "gqcnn_all": all_model if self.policies["all"] is not self.policies["top"] else top_model,
                       "completion": completion_model if self.completer is not None else "", "precision": self.precision}
@@ -200,6 +204,9 @@ class GraspPipeline:
             diagnostics["candidates_per_view"][g.view] = diagnostics["candidates_per_view"].get(g.view, 0) + 1
         dropped: dict[str, list[Grasp]] = {}
         ranked = rank(grasps, scene, reach, max_grasps, centres=centres, dropped=dropped)
+        if method != "baseline" and self.sample_order != "mean" and ranked:
+            samples = {k: sample_meshes(completions[k], frame.camera_pose) for k in {g.object_id for g in ranked}}
+            ranked = order_by_samples(ranked, sample_support(ranked, meshes, samples), self.sample_order)
         diagnostics["dropped_collision_count"], diagnostics["dropped_reach_count"] = len(dropped["collision"]), len(dropped["reach"])
         clock.lap("rank")
         if seen:

@@ -20,6 +20,9 @@ by quality, minus a centre-of-mass term where the object's shape is known.
   bigger one. The price is in clutter, where separate objects that touch share a group: a grasp
   at an object's own centre loses 0.05 quality per cm between its own and the group's centre,
   which favours objects near a pile's middle (measured: clearance within noise, docs/method.md).
+- By the Monte-Carlo samples (``order_by_samples``, where the pipeline asks for it): each kept
+  grasp's support, the share of its object's sampled shapes on which it holds (sample_support),
+  and the grasps reordered by it (SAMPLE_ORDERS).
 
 Why the kinematics are written here: the solver runs damped least squares from 14 seeds, for
 both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
@@ -48,6 +51,7 @@ RANDOM_SEEDS = 13  # fixed random start configurations besides READY_JOINTS (a f
 IK_ITERATIONS = 60
 IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
+SAMPLE_ORDERS = ("mean", "support", "majority")  # by the mean shape's score alone; support first; grasps held on most samples first
 CHECK_BATCH = 2  # grasps checked per batch, in multiples of the grasps asked for ...
 MIN_CHECK_BATCH = 16  # ... and at least this many (each batch is one inverse-kinematics solve of 60 iterations)
 
@@ -241,3 +245,44 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
     if dropped is not None:
         dropped.update(lost)
     return kept[:max_grasps]
+
+
+def sample_support(grasps: list[Grasp], meshes: dict[int, object], samples: dict[int, list], table_z: float = 0.0) -> np.ndarray:
+    """(G,) the share of its object's Monte-Carlo sample shapes (``samples``: object_id -> T
+    world-frame meshes, None for an empty sample) on which each grasp holds: the open hand,
+    swept in from its pre-grasp pose, touches neither that sample, nor the other objects' mean
+    ``meshes`` (object_id -> mesh), nor the table; both jaws closing touch something; and the
+    contacts are in force closure at the label's mean friction. Grasps on objects without
+    samples get 1."""
+    from scenegrasp.core.grasping.analytic import FRICTION_MEAN, SceneGeometry, close_jaws, collision_free, force_closure
+
+    support = np.ones(len(grasps))
+    by_object: dict[int, list[int]] = {}
+    for i, g in enumerate(grasps):
+        by_object.setdefault(g.object_id, []).append(i)
+    for obj, idx in by_object.items():
+        shapes = samples.get(obj) or []
+        if not shapes:
+            continue
+        poses = np.array([grasps[i].pose for i in idx])
+        others = [m for k, m in meshes.items() if k != obj]
+        holds = np.zeros((len(shapes), len(idx)), bool)
+        for t, shape in enumerate(shapes):
+            if shape is None:
+                continue
+            scene = SceneGeometry([shape] + others, table_z)
+            points, normals, touching, _ = close_jaws(scene, poses)
+            holds[t] = collision_free(scene, poses) & touching & force_closure(points, normals, np.full(len(idx), FRICTION_MEAN))
+        support[idx] = holds.mean(axis=0)
+    return support
+
+
+def order_by_samples(grasps: list[Grasp], support: np.ndarray, order: str) -> list[Grasp]:
+    """``grasps`` (in ranking's order) reordered by their ``support`` (G,) (sample_support) as
+    ``order`` says (SAMPLE_ORDERS): "mean" keeps them, "support" puts the best supported first
+    (ties in ranking's order), "majority" puts those held on more than half of the samples
+    first (each part in ranking's order)."""
+    if order not in SAMPLE_ORDERS:
+        raise ValueError(f"unknown sample order {order!r}: use one of {', '.join(SAMPLE_ORDERS)}")
+    key = {"mean": np.zeros(len(grasps)), "support": -np.asarray(support), "majority": -(np.asarray(support) > 0.5).astype(float)}[order]
+    return [grasps[i] for i in np.argsort(key, kind="stable")]
