@@ -106,6 +106,18 @@ def test_rank_prefers_grasps_near_the_centre_of_mass():
     assert end.score is None and middle.score is None  # ranking scores copies; the grasps it was given are unchanged
 
 
+def test_rank_puts_top_view_grasps_before_side_view_ones_rated_a_little_better():
+    from scenegrasp.core.grasping.ranking import SIDE_VIEW_PENALTY
+
+    pose = top_down_pose(np.array([0, 0, 0.02]), np.array([0, 1.0]))
+    top = Grasp(pose, 0.05, 0.5, view="top")
+    side = Grasp(pose, 0.05, 0.5 + SIDE_VIEW_PENALTY / 2, view="side3")
+    far_better_side = Grasp(pose, 0.05, 0.5 + 2 * SIDE_VIEW_PENALTY, view="side0")
+    ranked = rank([side, top, far_better_side], None, None, 3)
+    assert [g.view for g in ranked] == ["side0", "top", "side3"]
+    assert ranked[1].score == top.quality and np.isclose(ranked[0].score, 0.5 + SIDE_VIEW_PENALTY)
+
+
 def test_rank_suits_a_region_that_is_part_of_a_bigger_body():
     from scenegrasp.core.grasping.ranking import centres_of_mass
 

@@ -11,7 +11,11 @@ by quality, minus a centre-of-mass term where the object's shape is known.
   approach is the same grasp: both are tried. The TCP sits TCP_OFFSET along the hand's z axis
   from the ``panda_hand`` link (the Franka Hand's documented 103.4 mm flange-to-TCP).
 - Order: quality - COM_WEIGHT x the distance of the grasp centre from the centre of mass of its
-  object's (completed) mesh. Force closure, and so the grasp network's label, ignores gravity:
+  object's (completed) mesh, and SIDE_VIEW_PENALTY less for a grasp from a side view (SAG's
+  dodecahedron views: on the val objects its side-view grasps were held in 46 % of the trials
+  that executed one, its top-view grasps in 85 %, 72 and 90 % of those rated 0.8 or more; side
+  grasps still come first where no top grasp is collision-free and reachable, or where they are
+  rated SIDE_VIEW_PENALTY better). Force closure, and so the grasp network's label, ignores gravity:
   a grasp far from the centre of mass lets a heavy or long object pivot out of the pads when it
   is lifted. The oracle planner ranks with the same term on the true meshes. The pipeline
   passes two centres per region, its own and that of the group of regions touching it
@@ -41,7 +45,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenegrasp.core.grasping.grasp import Grasp
+from scenegrasp.core.grasping.grasp import Grasp, view_kind
 from scenegrasp_client.franka import READY_JOINTS, TCP_OFFSET
 
 REACH_TOLERANCE = 0.005  # m
@@ -51,6 +55,7 @@ RANDOM_SEEDS = 13  # fixed random start configurations besides READY_JOINTS (a f
 IK_ITERATIONS = 60
 IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
+SIDE_VIEW_PENALTY = 0.15  # quality a grasp from a side view gives up against one from the top view (docs/bench/side_views)
 SAMPLE_ORDERS = ("mean", "support", "majority")  # by the mean shape's score alone; support first; grasps held on most samples first
 CHECK_BATCH = 2  # grasps checked per batch, in multiples of the grasps asked for ...
 MIN_CHECK_BATCH = 16  # ... and at least this many (each batch is one inverse-kinematics solve of 60 iterations)
@@ -210,8 +215,9 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
     """Best-first grasps that are collision-free in ``scene`` (analytic.SceneGeometry, or None to
     skip) and reachable by ``reach`` (or None to skip; at most the best ``max_reach_checks``
     collision-free grasps are tried); a reachable twin replaces its grasp. ``grasps`` are not
-    changed. With ``centres`` (object_id -> centres of mass (3,) or (K, 3)), grasps are ordered by
-    quality - COM_WEIGHT x the distance to the farthest of their object's centres. The checks run
+    changed. Grasps are ordered by quality, less SIDE_VIEW_PENALTY for those from side views and,
+    with ``centres`` (object_id -> centres of mass (3,) or (K, 3)), less COM_WEIGHT x the
+    distance to the farthest of their object's centres. The checks run
     best first in batches of CHECK_BATCH x ``max_grasps`` (at least MIN_CHECK_BATCH) and stop once ``max_grasps`` have passed
     both: the answer is that of checking every grasp, without the checks of those it would not
     have kept. ``dropped``, when given, gets the grasps each check dropped ("collision", "reach")
@@ -219,10 +225,11 @@ def rank(grasps: list[Grasp], scene=None, reach: ArmReach | None = None, max_gra
     from scenegrasp.core.grasping.analytic import collision_free
 
     def score(g: Grasp) -> float:
+        quality = g.quality - (SIDE_VIEW_PENALTY if view_kind(g.view) == "side" else 0.0)
         centre = (centres or {}).get(g.object_id)
         if centre is None:
-            return g.quality
-        return g.quality - COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - np.reshape(centre, (-1, 3)), axis=1).max())
+            return quality
+        return quality - COM_WEIGHT * float(np.linalg.norm(g.pose[:3, 3] - np.reshape(centre, (-1, 3)), axis=1).max())
 
     lost: dict[str, list[Grasp]] = {"collision": [], "reach": []}
     ordered = sorted((replace(g, score=score(g)) for g in grasps), key=lambda g: -g.score)
