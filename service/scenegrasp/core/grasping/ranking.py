@@ -11,19 +11,19 @@ by quality, minus a centre-of-mass term where the object's shape is known.
   approach is the same grasp: both are tried. The TCP sits TCP_OFFSET along the hand's z axis
   from the ``panda_hand`` link (the Franka Hand's documented 103.4 mm flange-to-TCP).
 - Order: quality - COM_WEIGHT x the distance of the grasp centre from the centre of mass of its
-  object's (completed) mesh, and SIDE_VIEW_PENALTY less for a grasp from a side view (SAG's
-  dodecahedron views: on the val objects its side-view grasps were held in 46 % of the trials
-  that executed one, its top-view grasps in 85 %, 72 and 90 % of those rated 0.8 or more; side
-  grasps still come first where no top grasp is collision-free and reachable, or where they are
-  rated SIDE_VIEW_PENALTY better). Force closure, and so the grasp network's label, ignores gravity:
-  a grasp far from the centre of mass lets a heavy or long object pivot out of the pads when it
-  is lifted. The oracle planner ranks with the same term on the true meshes. The pipeline
+  object's (completed) mesh, and SIDE_VIEW_PENALTY less for a grasp from a side view (below).
+  Force closure, and so the grasp network's label, ignores gravity: a grasp far from the centre
+  of mass lets a heavy or long object pivot out of the pads when it is lifted. The oracle planner ranks with the same term on the true meshes. The pipeline
   passes two centres per region, its own and that of the group of regions touching it
   (segmentation may cut one object, a drill's handle from its body, into several), and the
   farther one counts: the grasp must suit the region being a whole object and being part of a
   bigger one. The price is in clutter, where separate objects that touch share a group: a grasp
   at an object's own centre loses 0.05 quality per cm between its own and the group's centre,
   which favours objects near a pile's middle (measured: clearance within noise, docs/method.md).
+- Side views: on the val objects, SAG's grasps from its side views were held in 46 % of the
+  trials that executed one, against 85 % for its top-view grasps (72 against 90 % among grasps
+  rated 0.8 or more), so they give up SIDE_VIEW_PENALTY. A side grasp still comes first where no
+  top grasp is collision-free and reachable, or where it is rated SIDE_VIEW_PENALTY better.
 - By the Monte-Carlo samples (``order_by_samples``, where the pipeline asks for it): each kept
   grasp's support, the share of its object's sampled shapes on which it holds (sample_support),
   and the grasps reordered by it (SAMPLE_ORDERS).
