@@ -47,14 +47,15 @@ SURFACE_SAMPLES = 20000
 def cause(mesh, pose: np.ndarray, opening: float = hand.MAX_OPENING) -> str:
     """The first cause (module doc) that holds for the grasp ``pose`` (4, 4) opened to ``opening`` m on ``mesh`` (world)."""
     points = transform_points(invert(pose), mesh.sample(SURFACE_SAMPLES, seed=0))  # (N, 3) in the TCP frame
+    for side in (+1, -1):
+        centre, half = hand.finger_box(side, opening)
+        lo, hi = centre - half - [0.0, 0.0, hand.STANDOFF], centre + half  # swept in from the pre-grasp pose
+        if np.any(np.all((points > lo) & (points < hi), axis=1)):
+            return "finger on the object"
     x, y, z = points.T
-    in_finger_x = np.abs(x) < hand.FINGER_WIDTH / 2
-    swept_z = (z > hand.FINGERTIP_BEYOND_TCP - hand.FINGER_LENGTH - hand.STANDOFF) & (z < hand.FINGERTIP_BEYOND_TCP)
-    in_finger_y = (np.abs(y) > opening / 2) & (np.abs(y) < opening / 2 + hand.FINGER_THICKNESS)
-    if np.any(in_finger_x & swept_z & in_finger_y):
-        return "finger on the object"
-    pad_z = (z > hand.FINGERTIP_BEYOND_TCP - hand.PAD_LENGTH) & (z < hand.FINGERTIP_BEYOND_TCP)
-    if not np.any(in_finger_x & pad_z & (np.abs(y) < opening / 2)):
+    between = ((np.abs(x) < hand.FINGER_WIDTH / 2) & (np.abs(y) < opening / 2)
+               & (z > hand.FINGERTIP_BEYOND_TCP - hand.PAD_LENGTH) & (z < hand.FINGERTIP_BEYOND_TCP))
+    if not between.any():
         return "nothing between the pads"
     contacts, normals, touching, _ = close_jaws(SceneGeometry([mesh]), pose[None])
     held = touching[0] and force_closure(contacts, normals, np.array([FRICTION_MEAN]))[0]

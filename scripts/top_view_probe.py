@@ -71,8 +71,7 @@ def main() -> None:
             frame = capture(world, renderer, real_camera_pose(args.angle), intrinsics, np.random.default_rng([0, k]), sensor)
         true_mesh = obj.mesh.copy().apply_transform(world.object_pose(0))
         upright = obj.mesh.copy()
-        upright.apply_translation(-upright.bounds[0])
-        upright.apply_translation([-upright.extents[0] / 2, -upright.extents[1] / 2, 0.0])
+        upright.apply_translation(-np.r_[upright.bounds.mean(axis=0)[:2], upright.bounds[0, 2]])  # standing on the table at the origin
         located = locate(frame, SIM_CELL)
         regions = segment(located.points, frame.camera_pose[:3, 3])
         print(f"{obj.name}: {np.round(obj.mesh.extents * 100, 1)} cm, its z axis up {world.object_pose(0)[2, 2]:+.2f}; true mesh "

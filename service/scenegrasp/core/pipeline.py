@@ -31,7 +31,7 @@ from scenegrasp.core.frame import Frame
 from scenegrasp.core.geometry import invert, is_identity, transform_points
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
-from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, order_by_samples, rank, sample_support
+from scenegrasp.core.grasping.ranking import ArmReach, centres_of_mass, check_sample_order, order_by_samples, rank, sample_support
 from scenegrasp.core.perception import Located, locate, segment, touching_groups
 from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 from scenegrasp.core.views import render_views
@@ -145,7 +145,7 @@ class GraspPipeline:
             self.completer = None
         self.cell = cell or Cell()
         self.check_reach = check_reach
-        order_by_samples([], np.zeros(0), sample_order)  # an unknown order fails here, not in a plan
+        check_sample_order(sample_order)  # an unknown order fails here, not in a plan
         self.sample_order = sample_order
         self._arms: dict[str, ArmReach] = {}
         self.model = {"gqcnn_top": top_model, "gqcnn_all": all_model if self.policies["all"] is not self.policies["top"] else top_model,

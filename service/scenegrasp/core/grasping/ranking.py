@@ -284,12 +284,17 @@ def sample_support(grasps: list[Grasp], meshes: dict[int, object], samples: dict
     return support
 
 
+def check_sample_order(order: str) -> None:
+    """ValueError naming ``order`` unless it is one of SAMPLE_ORDERS."""
+    if order not in SAMPLE_ORDERS:
+        raise ValueError(f"unknown sample order {order!r}: use one of {', '.join(SAMPLE_ORDERS)}")
+
+
 def order_by_samples(grasps: list[Grasp], support: np.ndarray, order: str) -> list[Grasp]:
     """``grasps`` (in ranking's order) reordered by their ``support`` (G,) (sample_support) as
     ``order`` says (SAMPLE_ORDERS): "mean" keeps them, "support" puts the best supported first
     (ties in ranking's order), "majority" puts those held on more than half of the samples
     first (each part in ranking's order)."""
-    if order not in SAMPLE_ORDERS:
-        raise ValueError(f"unknown sample order {order!r}: use one of {', '.join(SAMPLE_ORDERS)}")
+    check_sample_order(order)
     key = {"mean": np.zeros(len(grasps)), "support": -np.asarray(support), "majority": -(np.asarray(support) > 0.5).astype(float)}[order]
     return [grasps[i] for i in np.argsort(key, kind="stable")]
