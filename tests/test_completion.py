@@ -10,8 +10,8 @@ import trimesh
 from scenegrasp.core import checkpoint
 from scenegrasp.core.completion import network
 from scenegrasp.core.completion.complete import occupancy_mesh
-from scenegrasp.core.completion.voxel import CENTRE_FRACTION, FILL, GRID, Framing, inside_convex_pieces
-from scenegrasp.core.geometry import camera_on_sphere
+from scenegrasp.core.completion.voxel import CENTRE_FRACTION, FILL, FRAMINGS, GRID, Framing, inside_convex_pieces
+from scenegrasp.core.geometry import camera_on_sphere, transform_points
 from scenegrasp.sim.objects import make_primitive
 from scenegrasp.training import completion_data, completion_train
 
@@ -29,6 +29,22 @@ def test_framing_round_trips_points():
     assert np.allclose((centre - f.origin) / (f.voxel * GRID), CENTRE_FRACTION)
     assert np.isclose(np.ptp(pts, axis=0).max() / (f.voxel * GRID), FILL)
     assert f.occupancy(pts).sum() == len({tuple(i) for i in idx})
+
+
+def test_table_framing_holds_a_tall_object_seen_from_above():
+    """A 6 x 6 x 24 cm box seen straight from above: the observed framing cuts it a few cm below its
+    top, the table framing holds all of it (the observed points dropped onto the table join the box)."""
+    box = trimesh.creation.box(extents=(0.06, 0.06, 0.24))
+    box.apply_translation([0, 0, 0.12])
+    camera = camera_on_sphere(np.array([0.0, 0, 0.12]), 0.9, np.pi / 2, 0.0)
+    top = np.random.default_rng(0).uniform([-0.03, -0.03, 0.24], [0.03, 0.03, 0.24], (400, 3))
+    top_cam = transform_points(np.linalg.inv(camera), top)
+    solid_cam = transform_points(np.linalg.inv(camera), trimesh.sample.volume_mesh(box, 4000))
+    held = {f: Framing.of_object(top_cam, camera, 0.0, f).to_index(solid_cam)[1].mean() for f in FRAMINGS}
+    assert held["table"] == 1.0
+    assert held["observed"] < 0.5
+    with pytest.raises(ValueError, match="unknown framing"):
+        Framing.of_object(top_cam, camera, 0.0, "bbox")
 
 
 def test_inside_convex_pieces_handles_overlapping_unions():

@@ -8,6 +8,7 @@ import os
 import sys
 from pathlib import Path
 
+from scenegrasp.core.completion.voxel import FRAMINGS
 from scenegrasp.core.grasping.ranking import SAMPLE_ORDERS
 from scenegrasp.core.precision import DEFAULT_PRECISION
 from scenegrasp_client.robot_loop import CAMERA_MODES
@@ -188,7 +189,8 @@ def cmd_datagen(args) -> int:
         from scenegrasp.training.completion_data import CompletionDataConfig
         from scenegrasp.training.completion_data import generate as generate_pairs
 
-        config = CompletionDataConfig(objects=names, views_per_object=args.views_per_object or 30, seed=args.seed)
+        config = CompletionDataConfig(objects=names, views_per_object=args.views_per_object or 30, seed=args.seed,
+                                      framing=args.framing)
         print(json.dumps(generate_pairs(config, Path(args.out), args.workers, args.ray), indent=1))
         return 0
     from scenegrasp.training.gqcnn_data import DatagenConfig, generate
@@ -428,6 +430,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", default="train", help="object SPEC (train objects only: docs/objects.md)")
     p.add_argument("--views", default="top", choices=["top", "all"], help="near-top views or the whole upper hemisphere")
     p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 30)")
+    p.add_argument("--framing", default="observed", choices=FRAMINGS,
+                   help="completion: the grid's box holds the observed points, or them and their drop onto the table")
     p.add_argument("--limit", type=int, default=0, help="use only the first N objects (0: all)")
     p.add_argument("--workers", type=int, default=2, help="local processes")
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="run the shards on this Ray cluster ('local': a local instance)")

@@ -5,7 +5,7 @@ the real camera model (Kinect-360 intrinsics, the real sensor noise of sim/senso
 upper hemisphere (ELEVATION) at a Kinect-like distance. Only the pixels around the object are
 ray cast (open3d), so a view costs a few milliseconds. The observed points are those more than
 perception's TABLE_MARGIN above the table, as the pipeline will see them; they set the framing
-(completion/voxel.py) and are voxelized into the input. The target is the object's solid in the
+(completion/voxel.py; ``framing`` says which) and are voxelized into the input. The target is the object's solid in the
 same framing: voxels whose centre is inside any of its convex pieces (pybullet's random_urdfs
 are unions of overlapping convex parts, where a ray-parity inside test fails) or that its
 surface passes through.
@@ -15,6 +15,7 @@ Grids are stored bit-packed (np.packbits over the flattened C-order grid).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +44,7 @@ class CompletionDataConfig:
     views_per_object: int = 30
     grid: int = GRID
     seed: int = 0
+    framing: str = "observed"  # completion/voxel.py FRAMINGS
 
     @property
     def n_shards(self) -> int:
@@ -115,7 +117,7 @@ def make_shard(config: CompletionDataConfig, shard: int) -> dict[str, np.ndarray
             view = random_view(obj, rng)
             if len(view.points_cam) < MIN_POINTS:
                 continue
-            framing = Framing.of_points(view.points_cam, config.grid)
+            framing = Framing.of_object(view.points_cam, view.camera_pose, 0.0, config.framing, config.grid)
             rows["inputs"].append(np.packbits(framing.occupancy(view.points_cam).ravel()))
             rows["targets"].append(np.packbits(complete_occupancy(obj, view, framing, rng).ravel()))
             rows["origins"].append(framing.origin)
@@ -144,6 +146,11 @@ KEYS = ("inputs", "targets", "origins", "voxel", "camera_poses", "object_poses",
 
 def load_pairs(folder: Path) -> dict[str, np.ndarray]:
     return shards.load(folder, KEYS, "datagen completion")
+
+
+def framing_of(folder: Path) -> str:
+    """The framing (completion/voxel.py FRAMINGS) a dataset folder was made with."""
+    return json.loads((Path(folder) / "manifest.json").read_text())["config"].get("framing", "observed")
 
 
 def unpack(packed: np.ndarray, grid: int) -> np.ndarray:

@@ -33,7 +33,7 @@ from scenegrasp.core.completion import network
 from scenegrasp.core.completion.complete import occupancy_mesh
 from scenegrasp.core.completion.voxel import Framing
 from scenegrasp.core.geometry import transform_points
-from scenegrasp.training.completion_data import CompletionDataConfig, generate, load_pairs, unpack
+from scenegrasp.training.completion_data import CompletionDataConfig, framing_of, generate, load_pairs, unpack
 from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 CHAMFER_SAMPLES = 2000
@@ -84,7 +84,11 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
     data = load_pairs(Path(config.data))
     val = load_pairs(Path(config.val_data))
     grid = round(np.cbrt(data["inputs"].shape[1] * 8))
-    model = network.CompletionNet(config.width, grid, config.fc)
+    framing = framing_of(Path(config.data))
+    if framing_of(Path(config.val_data)) != framing:
+        raise ValueError(f"{config.data} and {config.val_data} were framed differently ({framing}, "
+                         f"{framing_of(Path(config.val_data))}): make both with the same datagen --framing")
+    model = network.CompletionNet(config.width, grid, config.fc, framing=framing)
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     loss_fn = torch.nn.BCEWithLogitsLoss()
     steps_per_epoch = -(-len(data["inputs"]) // config.batch)
@@ -244,7 +248,8 @@ CHECK = {"views_per_object": 1, "seed": 7, "objects": 3}  # the model card's fas
 def fast_check(model_name: str, objects: str, seed: int, views_per_object: int, samples: int) -> dict:
     """The model card's fast-subset figure, recomputed (a few objects, one view each)."""
     model, _ = network.load(model_name)
-    config = CompletionDataConfig(objects=objects.split(","), views_per_object=views_per_object, grid=model.grid, seed=seed)
+    config = CompletionDataConfig(objects=objects.split(","), views_per_object=views_per_object, grid=model.grid, seed=seed,
+                                  framing=model.framing)
     with tempfile.TemporaryDirectory() as tmp:
         metrics, _, _, _ = _score(model, config, Path(tmp), samples, workers=1)
     return metrics
@@ -253,14 +258,15 @@ def fast_check(model_name: str, objects: str, seed: int, views_per_object: int, 
 def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views_per_object: int = 10,
                      samples: int = 10, workers: int = 2, record: bool = False) -> dict:
     """IoU and Chamfer distance of network, observed and baseline completions on ``spec``
-    (views synthesized as the training data were); writes OUT/metrics.json, a per-object chart
+    (views synthesized and framed as the model's training data were); writes OUT/metrics.json, a per-object chart
     and a PNG of partial input, completion and ground truth for several objects. With
     ``record`` the figures (and a fast-subset figure for the tests) go into the model card."""
     from scenegrasp.sim.objects import object_names
 
     model, card = network.load(model_name)
     names = object_names(spec)
-    config = CompletionDataConfig(objects=names, views_per_object=views_per_object, grid=model.grid, seed=seed)
+    config = CompletionDataConfig(objects=names, views_per_object=views_per_object, grid=model.grid, seed=seed,
+                                  framing=model.framing)
     with tempfile.TemporaryDirectory() as tmp:  # the synthesized test views are not kept beside the figures
         metrics, per_object, examples, summary = _score(model, config, Path(tmp), samples, workers)
     for m in ("network", "observed", "baseline"):

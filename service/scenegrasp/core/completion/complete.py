@@ -1,6 +1,6 @@
 """Shape completion of segmented objects, and their meshes.
 
-1. frame the observed points in the camera-aligned grid (voxel.py) and voxelize them;
+1. frame the observed points in the camera-aligned grid, as the network's card says (voxel.py), and voxelize them;
 2. T = SAMPLES Monte-Carlo dropout passes of the network, averaged into the mean occupancy (every object
    of a scene in one batch, in the pipeline's number format: core/precision.py);
 3. drop voxels below the table from the mean (not merged with the observed voxels: the network
@@ -107,7 +107,7 @@ class ShapeCompleter:
         framings, grids = [], []
         for points_world in objects:
             points_cam = transform_points(inverse, points_world)
-            framings.append(Framing.of_points(points_cam, self.net.grid))
+            framings.append(Framing.of_object(points_cam, camera_pose, table_z, self.net.framing, self.net.grid))
             grids.append(framings[-1].occupancy(points_cam))
         x = torch.from_numpy(np.stack(grids).astype(np.float32))[:, None].to(self.device)
         t1 = time.perf_counter()

@@ -26,10 +26,12 @@ DROPOUT = 0.2
 
 
 class CompletionNet(nn.Module):
-    def __init__(self, width: float = 1.0, grid: int = 32, fc: int = 512, dropout: float = DROPOUT):
+    def __init__(self, width: float = 1.0, grid: int = 32, fc: int = 512, dropout: float = DROPOUT,
+                 framing: str = "observed"):
+        """``framing``: how its grids are placed (completion/voxel.py FRAMINGS), as in its training data."""
         super().__init__()
         c1, c2, c3 = int(16 * width), int(32 * width), int(64 * width)
-        self.width, self.grid, self.fc = width, grid, fc
+        self.width, self.grid, self.fc, self.framing = width, grid, fc, framing
         self.enc1 = nn.Sequential(nn.Conv3d(1, c1, 4, 2, 1), nn.ReLU(inplace=True))
         self.enc2 = nn.Sequential(nn.Conv3d(c1, c2, 4, 2, 1), nn.ReLU(inplace=True))
         self.enc3 = nn.Sequential(nn.Conv3d(c2, c3, 4, 2, 1), nn.ReLU(inplace=True), nn.Dropout(dropout))
@@ -101,10 +103,11 @@ def _through(block: nn.Sequential, x: torch.Tensor, masks) -> torch.Tensor:
 
 
 def save(model: CompletionNet, path: Path, card: dict) -> None:
-    checkpoint.save(model, path, {"width": model.width, "grid": model.grid, "fc": model.fc} | card)
+    checkpoint.save(model, path, {"width": model.width, "grid": model.grid, "fc": model.fc, "framing": model.framing} | card)
 
 
 def load(name_or_path: str | Path = "completion", device: str = "cpu") -> tuple[CompletionNet, dict]:
     """The shipped model (``completion``, ``completion_small``) or a .pt path, in eval mode, with its card."""
-    return checkpoint.load(checkpoint.resolve(name_or_path), lambda c: CompletionNet(c.get("width", 1.0), c.get("grid", 32), c.get("fc", 512)),
+    return checkpoint.load(checkpoint.resolve(name_or_path), lambda c: CompletionNet(c.get("width", 1.0), c.get("grid", 32), c.get("fc", 512),
+                                                                                   framing=c.get("framing", "observed")),
                            device, "scenegrasp train completion")

@@ -3,6 +3,11 @@
 The grid's axes are the camera's (OpenCV: x right, y down, z forward); the bounding-box centre
 of the observed points sits at grid fraction (0.5, 0.5, 0.45) and the voxel edge is the box's
 largest extent / (FILL * GRID), so the object's hidden back (larger z) has room inside the grid.
+Which points set the box is the network's ``framing`` (FRAMINGS, in its card): ``observed``, the
+observed points alone (the paper's framing), or ``table``, the observed points and the same points
+dropped straight down onto the table. An object rests on the table, so with ``table`` its hidden
+part fits inside the grid however little of it the camera saw; with ``observed`` a box seen from
+above has room for only about 0.7 x its top's extent behind its top.
 Voxel (i, j, k) has its centre at ``origin + (i + 0.5, j + 0.5, k + 0.5) * voxel`` (camera frame).
 """
 
@@ -12,9 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenegrasp.core.geometry import invert, transform_points
+
 GRID = 32
 FILL = 0.8
 CENTRE_FRACTION = np.array([0.5, 0.5, 0.45])
+FRAMINGS = ("observed", "table")
 
 
 @dataclass(frozen=True)
@@ -33,6 +41,19 @@ class Framing:
         lo, hi = points_cam.min(axis=0), points_cam.max(axis=0)
         voxel = max(float(np.max(hi - lo)), 1e-3) / (FILL * grid)
         return cls(origin=(lo + hi) / 2 - CENTRE_FRACTION * grid * voxel, voxel=voxel, grid=grid)
+
+    @classmethod
+    def of_object(cls, points_cam: np.ndarray, camera_pose: np.ndarray, table_z: float, framing: str,
+                  grid: int = GRID) -> "Framing":
+        """The ``framing`` (FRAMINGS) of an observed cloud (N, 3), camera frame, seen from
+        ``camera_pose`` (4, 4, camera to world) over a table at world height ``table_z`` (m)."""
+        if framing not in FRAMINGS:
+            raise ValueError(f"unknown framing {framing!r}: expected one of {', '.join(FRAMINGS)}")
+        if framing == "table" and len(points_cam):
+            dropped = transform_points(camera_pose, points_cam)
+            dropped[:, 2] = table_z
+            points_cam = np.vstack([points_cam, transform_points(invert(camera_pose), dropped)])
+        return cls.of_points(points_cam, grid)
 
     def to_index(self, points_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) integer voxel indices of points and a (N,) mask of those inside the grid."""
