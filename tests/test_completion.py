@@ -1,5 +1,6 @@
 """The shape-completion network: framing, data pairs, MC dropout, meshing, training, shipped weights."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -135,18 +136,24 @@ def test_occupancy_mesh_is_a_closed_surface_in_the_world():
     assert clipped.vertices[:, 2].min() >= 0.0
 
 
-def test_tiny_training_run_lowers_the_loss(tmp_path):
-    cfg = completion_data.CompletionDataConfig(objects=[f"primitive_{i:04d}" for i in range(4)], views_per_object=6)
+def test_tiny_training_run_lowers_the_loss_and_keeps_its_framing(tmp_path):
+    cfg = completion_data.CompletionDataConfig(objects=[f"primitive_{i:04d}" for i in range(4)], views_per_object=6,
+                                               framing="table")
     completion_data.generate(cfg, tmp_path / "train", workers=1)
-    val = completion_data.CompletionDataConfig(objects=["primitive_0100"], views_per_object=3)
-    completion_data.generate(val, tmp_path / "val", workers=1)
-    config = completion_train.CompletionTrainConfig(data=str(tmp_path / "train"), val_data=str(tmp_path / "val"),
+    for framing in FRAMINGS:
+        val = completion_data.CompletionDataConfig(objects=["primitive_0100"], views_per_object=3, framing=framing)
+        completion_data.generate(val, tmp_path / f"val_{framing}", workers=1)
+    config = completion_train.CompletionTrainConfig(data=str(tmp_path / "train"), val_data=str(tmp_path / "val_observed"),
                                                     epochs=6, width=0.5, fc=64, batch=4, lr=2e-3)
+    with pytest.raises(ValueError, match="framed differently"):
+        completion_train.train(config, tmp_path / "w", "tiny")
+    config = dataclasses.replace(config, val_data=str(tmp_path / "val_table"))
     summary = completion_train.train(config, tmp_path / "w", "tiny", log_every=3)
     card = json.loads((tmp_path / "w" / "tiny.json").read_text())
     losses = card["history"]["train_loss"]
     assert np.mean(losses[-2:]) < np.mean(losses[:2])
     assert summary["train_pairs"] > 0 and (tmp_path / "w" / "tiny_loss.png").exists()
+    assert network.load(tmp_path / "w" / "tiny.pt")[0].framing == "table"  # the service frames as it was trained
 
 
 def test_shipped_weights_reproduce_their_card():

@@ -31,7 +31,7 @@ from tqdm import tqdm
 from scenegrasp.core import checkpoint
 from scenegrasp.core.completion import network
 from scenegrasp.core.completion.complete import occupancy_mesh
-from scenegrasp.core.completion.voxel import Framing
+from scenegrasp.core.completion.voxel import FRAMINGS, Framing
 from scenegrasp.core.geometry import transform_points
 from scenegrasp.training.completion_data import CompletionDataConfig, framing_of, generate, load_pairs, unpack
 from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
@@ -140,7 +140,8 @@ def write_card_markdown(card: dict, path: Path) -> None:
     v, t = card["validation"], card.get("test")
     lines = [f"# Shape-completion model card: `{card['name']}`", "",
              f"- Network: 3D hourglass on {card['grid']}^3, channels x{card['width']} (16, 32, 64 at x1), bottleneck "
-             f"{card['fc']} units, dropout {network.DROPOUT}; {card['parameters']:,} parameters.",
+             f"{card['fc']} units, dropout {network.DROPOUT}; {card['parameters']:,} parameters; grids framed on "
+             f"{FRAMINGS[card.get('framing', 'observed')]} (completion/voxel.py).",
              f"- Data: {card['train_pairs']:,} (partial, complete) pairs of {card['train_objects']} train objects "
              f"(`{card['config']['data']}`); validation {card['val_pairs']:,} pairs of {card['val_objects']} val objects.",
              f"- Command: `{card['command']}`", f"- Seed {card['config']['seed']}; {card['steps']:,} steps, "

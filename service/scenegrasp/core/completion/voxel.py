@@ -22,7 +22,7 @@ from scenegrasp.core.geometry import invert, transform_points
 GRID = 32
 FILL = 0.8
 CENTRE_FRACTION = np.array([0.5, 0.5, 0.45])
-FRAMINGS = ("observed", "table")
+FRAMINGS = {"observed": "the observed points", "table": "the observed points and their drop onto the table"}
 
 
 @dataclass(frozen=True)
