@@ -13,8 +13,8 @@ by quality, minus a centre-of-mass term where the object's shape is known.
 - Order: quality - COM_WEIGHT x the distance of the grasp centre from the centre of mass of its
   object's (completed) mesh, and SIDE_VIEW_PENALTY less for a grasp from a side view (below).
   Force closure, and so the grasp network's label, ignores gravity: a grasp far from the centre
-  of mass lets a heavy or long object pivot out of the pads when it is lifted. The oracle planner ranks with the same term on the true meshes. The pipeline
-  passes two centres per region, its own and that of the group of regions touching it
+  of mass lets a heavy or long object pivot out of the pads when it is lifted. The oracle
+  planner ranks with the same term on the true meshes. The pipeline passes two centres per region, its own and that of the group of regions touching it
   (segmentation may cut one object, a drill's handle from its body, into several), and the
   farther one counts: the grasp must suit the region being a whole object and being part of a
   bigger one. The price is in clutter, where separate objects that touch share a group: a grasp
