@@ -91,3 +91,18 @@ def test_household_shapes_rest_where_they_are_put_in_mujoco():
         lowest = float(np.min(obj.mesh.vertices @ pose[:3, :3].T[:, 2] + pose[2, 3]))
         assert np.linalg.norm(pose[:2, 3] - starts[i][:2, 3]) < 0.01, obj.name
         assert abs(lowest) < 0.004, obj.name
+
+
+def test_random_stable_rotation_rests_a_flat_box_mostly_on_its_largest_face():
+    """Draws follow trimesh's pose probabilities, from the poses computed once per object."""
+    from scenegrasp.sim.world import random_stable_rotation
+
+    mesh = objects.trimesh.creation.box(extents=(0.02, 0.10, 0.16))
+    box = objects.ObjectModel("flat_box", mesh, 0.1, _pieces=[mesh.vertices.copy()])
+    transforms, _ = box.stable_poses
+    rng = np.random.default_rng(0)
+    draws = [random_stable_rotation(box, rng) for _ in range(200)]
+    assert all(any(np.allclose(r, t[:3, :3]) for t in transforms) for r in draws)
+    thin_axis_up = [int(np.argmax(np.abs(r[2, :]))) == 0 for r in draws]  # row 2: the object axis along world z
+    assert 0.5 < np.mean(thin_axis_up) < 1.0
+    assert box.stable_poses[0] is transforms  # computed once, not per draw

@@ -64,6 +64,13 @@ class ObjectModel:
             self._pieces = convex_decomposition(self.mesh)
         return self._pieces
 
+    @cached_property
+    def stable_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """trimesh's quasi-static stable poses of the convex hull: transforms (K, 4, 4) and their
+        probabilities (K,). Computed once per object: it is deterministic, and it cost more than
+        rendering and labelling a whole view when each view computed it again."""
+        return trimesh.poses.compute_stable_poses(self.mesh.convex_hull, n_samples=1)
+
     @property
     def fits_gripper(self) -> bool:
         """True when the thinnest side of the bounding box fits the 8 cm opening."""

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-import trimesh
 
 from scenegrasp.core import hand
 from scenegrasp.core.geometry import make_pose, quat_xyzw, quat_xyzw_to_wxyz
@@ -277,13 +276,13 @@ def stable_orientation(obj: ObjectModel) -> np.ndarray:
     take their most probable stable pose (trimesh's quasi-static estimate)."""
     if obj.source == "ycb":
         return np.eye(3)
-    transforms, probs = trimesh.poses.compute_stable_poses(obj.mesh.convex_hull, n_samples=1)
+    transforms, probs = obj.stable_poses
     return transforms[int(np.argmax(probs))][:3, :3]
 
 
-def random_stable_rotation(mesh: trimesh.Trimesh, rng: np.random.Generator) -> np.ndarray:
-    """(3, 3) a stable resting rotation of ``mesh``, drawn by trimesh's probability of each pose."""
-    transforms, probs = trimesh.poses.compute_stable_poses(mesh.convex_hull, n_samples=1)
+def random_stable_rotation(obj: ObjectModel, rng: np.random.Generator) -> np.ndarray:
+    """(3, 3) a stable resting rotation of ``obj``, drawn by trimesh's probability of each pose."""
+    transforms, probs = obj.stable_poses
     if len(probs) == 0:
         return np.eye(3)
     return transforms[rng.choice(len(probs), p=probs / probs.sum())][:3, :3]

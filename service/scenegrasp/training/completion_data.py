@@ -95,7 +95,7 @@ def complete_occupancy(obj, view: PartialView, framing: Framing, rng: np.random.
 
 def random_view(obj, rng: np.random.Generator) -> PartialView:
     """A random stable pose and hemisphere camera for ``obj``."""
-    rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ random_stable_rotation(obj.mesh, rng)
+    rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ random_stable_rotation(obj, rng)
     object_pose = make_pose(rot, [*rng.uniform(-0.1, 0.1, 2), resting_height(obj, rot)])
     target = transform_points(object_pose, obj.mesh.centroid[None])[0]
     camera = camera_on_sphere(target + rng.uniform(-0.02, 0.02, 3), rng.uniform(*DISTANCE),

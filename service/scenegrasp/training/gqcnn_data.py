@@ -86,7 +86,8 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     """Labelled candidates of one view of ``mesh`` (world frame, resting on z = 0).
 
     Returns arrays over G candidates: crops (G, CROP, CROP) float16 (depth minus grasp depth, m),
-    quality (G,), bins (G,), depths (G,) m, plus ``positive`` (G,) bool; nothing balanced yet.
+    quality (G,), bins (G,), depths (G,) m, ``positive`` (G,) bool, and ``poses`` (G, 4, 4) the
+    labelled (snapped) grasps in the world frame, which shards do not store; nothing balanced yet.
     """
     scene = analytic.SceneGeometry([mesh], cast_table=True)
     distance = float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid))
@@ -119,7 +120,7 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     quality[free] = analytic.robust_quality(scene, poses[free], rng, QUALITY_SAMPLES)
     return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
             "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
-            "positive": quality >= POSITIVE_QUALITY}
+            "positive": quality >= POSITIVE_QUALITY, "poses": poses}
 
 
 def balance(view: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
@@ -129,16 +130,20 @@ def balance(view: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray
     return np.sort(np.concatenate([pos, neg]))
 
 
-def make_shard(config: DatagenConfig, shard: int) -> dict[str, np.ndarray]:
-    """Every kept, labelled grasp of the objects of shard ``shard``, deterministic for (seed, shard)."""
+def _shard_names(config: DatagenConfig, shard: int) -> list[str]:
+    return list(config.objects[shard * SHARD_OBJECTS:(shard + 1) * SHARD_OBJECTS])
+
+
+def labelled_views(config: DatagenConfig, shard: int):
+    """Yield (k, mesh, view, keep) for every view of the objects of shard ``shard``, deterministic
+    for (seed, shard): k indexes the shard's objects, mesh is the posed object (world frame), view
+    is label_view's output and keep its balanced indices."""
     rng = np.random.default_rng([config.seed, shard])
-    names = config.objects[shard * SHARD_OBJECTS:(shard + 1) * SHARD_OBJECTS]
-    parts, candidates = [], 0
-    for k, name in enumerate(names):
+    for k, name in enumerate(_shard_names(config, shard)):
         obj = load_any(name)
         if obj is None:
             continue
-        rotation = random_stable_rotation(obj.mesh, rng)
+        rotation = random_stable_rotation(obj, rng)
         for _ in range(config.views_per_object):
             rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ rotation
             mesh = obj.mesh.copy()
@@ -146,14 +151,20 @@ def make_shard(config: DatagenConfig, shard: int) -> dict[str, np.ndarray]:
             target = mesh.centroid + rng.uniform(-0.02, 0.02, 3)
             view = label_view(mesh, _camera_pose(target, config.views, rng), rng,
                               config.antipodal_points, config.random_candidates)
-            candidates += len(view["quality"])
-            keep = balance(view, rng)
-            parts.append({key: value[keep] for key, value in view.items()} | {"object": np.full(len(keep), k, np.int32)})
+            yield k, mesh, view, balance(view, rng)
+
+
+def make_shard(config: DatagenConfig, shard: int) -> dict[str, np.ndarray]:
+    """Every kept, labelled grasp of the objects of shard ``shard``, deterministic for (seed, shard)."""
+    parts, candidates = [], 0
+    for k, _, view, keep in labelled_views(config, shard):
+        candidates += len(view["quality"])
+        parts.append({key: value[keep] for key, value in view.items()} | {"object": np.full(len(keep), k, np.int32)})
     out = {key: np.concatenate([p[key] for p in parts]) if parts else np.zeros((0,)) for key in
            ("crops", "quality", "bins", "depths", "positive", "object")}
     if not parts:
         out["crops"] = np.zeros((0, CROP, CROP), np.float16)
-    out["names"] = np.array(names)
+    out["names"] = np.array(_shard_names(config, shard))
     out["candidates"] = np.array(candidates)
     return out
 
