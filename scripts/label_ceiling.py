@@ -15,6 +15,10 @@ quality, close to the true one), and prints balanced accuracies:
 - network: the network's score (>= 0.5) against the label (what `eval gqcnn` reports) and
   against the reference label, and against it on the grasps whose reference quality is at least
   0.15 from the threshold (the clear cases).
+- by collision: the share of grasps whose swept hand enters the table (``table``: a planner
+  that knows the table plane drops them by its own check), hits the object (``object``) or is
+  free (``free``), how many of each the network rates positive, and both balanced accuracies on
+  the grasps clear of the table.
 
 With ``--objects train --first-split --subset N`` (new views of objects the network was trained on) it also
 shows whether the network fits its own training objects better than val (a generalisation gap)
@@ -62,7 +66,7 @@ def main() -> None:
     config = DatagenConfig(objects=names, views=views, views_per_object=args.views_per_object,
                            seed=args.seed)
     reference_rng = np.random.default_rng([args.seed, 7919])
-    label, reference, score = [], [], []
+    label, reference, score, kind = [], [], [], []
     n_shards = -(-len(config.objects) // SHARD_OBJECTS)
     with tqdm(total=len(config.objects) * args.views_per_object, desc="views", unit="view") as bar:
         for shard in range(n_shards):
@@ -75,10 +79,11 @@ def main() -> None:
                 ref = np.zeros(len(keep))
                 free = analytic.collision_free(scene, poses)  # deterministic: the label's own collision test
                 ref[free] = analytic.robust_quality(scene, poses[free], reference_rng, args.samples)
+                kind.append(np.where(~view["clear_of_table"][keep], "table", np.where(~free, "object", "free")))
                 label.append(view["positive"][keep])
                 reference.append(ref)
                 score.append(predict(model, view["crops"][keep], view["bins"][keep]))
-    label, reference, score = (np.concatenate(a) for a in (label, reference, score))
+    label, reference, score, kind = (np.concatenate(a) for a in (label, reference, score, kind))
     ref_label = reference >= POSITIVE_QUALITY
     near = np.abs(reference - POSITIVE_QUALITY) < 0.15
     result = {
@@ -93,6 +98,14 @@ def main() -> None:
         "network_against_reference": float(balanced_accuracy_score(ref_label, score >= 0.5)),
         "network_on_clear_cases": float(balanced_accuracy_score(ref_label[~near], score[~near] >= 0.5)),
     }
+    for name in ("table", "object", "free"):
+        sel = kind == name
+        result[f"{name}_share"] = float(np.mean(sel))
+        result[f"{name}_rated_positive"] = float(np.mean(score[sel] >= 0.5)) if sel.any() else float("nan")
+        result[f"{name}_label_positive"] = float(np.mean(label[sel])) if sel.any() else float("nan")
+    clear = kind != "table"
+    result["network_clear_of_table"] = float(balanced_accuracy_score(label[clear], score[clear] >= 0.5))
+    result["ceiling_clear_of_table"] = float(balanced_accuracy_score(label[clear], ref_label[clear]))
     with open(args.out, "w") as f:
         json.dump(result, f, indent=1)
     for key, value in result.items():

@@ -110,6 +110,7 @@ def test_shard_format_and_determinism():
     assert shard["bins"].dtype == np.uint8 and shard["bins"].max() < N_ANGLES
     assert shard["positive"].dtype == bool and np.all(shard["positive"] == (shard["quality"] >= gqcnn_data.POSITIVE_QUALITY))
     assert set(np.unique(shard["object"])) <= {0, 1}
+    assert shard["clear_of_table"].dtype == bool and not shard["positive"][~shard["clear_of_table"]].any()
     assert list(shard["names"]) == ["primitive_0001", "primitive_0002"]
     # balanced per view: never more negatives than max(positives, MIN_NEGATIVES) per view
     assert (~shard["positive"]).sum() <= max(shard["positive"].sum(), gqcnn_data.MIN_NEGATIVES) * 4
@@ -155,6 +156,17 @@ def test_tiny_training_run_lowers_the_loss(tmp_path):
     assert summary["train_grasps"] > 0
     model, card = fcgqcnn.load(tmp_path / "w" / "gqcnn_tiny.pt")
     assert model.width == 0.5
+
+
+def test_training_on_grasps_clear_of_the_table_leaves_the_rest_out(tmp_path):
+    names = [f"primitive_{i:04d}" for i in range(4)]
+    gqcnn_data.generate(_config(names), tmp_path / "data", workers=1)
+    data = gqcnn_data.load_shards(tmp_path / "data")
+    assert 0 < data["clear_of_table"].sum() < len(data["clear_of_table"])
+    config = gqcnn_train.TrainConfig(data=str(tmp_path / "data"), epochs=1, width=0.25, batch=64, clear_of_table_only=True)
+    summary = gqcnn_train.train(config, tmp_path / "w", "clear", log_every=10)
+    cut = int(len(names) * 0.9)  # the default validation split: the last 10 % of objects
+    assert summary["train_grasps"] == int((data["clear_of_table"] & (data["object"] < cut)).sum())
 
 
 def test_fully_convolutional_equals_crop_by_crop():

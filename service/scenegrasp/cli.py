@@ -216,7 +216,8 @@ def cmd_train(args) -> int:
 
     config = TrainConfig(data=args.data, val_data=args.val_data, epochs=args.epochs or 8, width=args.width,
                          batch=args.batch or 256, lr=args.lr or 2e-3,
-                         seed=args.seed, max_minutes=args.max_minutes, threads=args.threads)
+                         seed=args.seed, max_minutes=args.max_minutes, threads=args.threads,
+                         clear_of_table_only=args.clear_of_table_only)
     print(json.dumps(train(config, Path(args.out), args.name, report=Path(args.report or "docs/gqcnn")), indent=1))
     return 0
 
@@ -451,6 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-minutes", type=float, default=60.0, help="stop after this much training time")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--clear-of-table-only", action="store_true",
+                   help="gqcnn: train on the grasps whose swept hand stays above the table (the planner drops the rest itself)")
     p.add_argument("--out", default="service/scenegrasp/core/weights", help="folder for the weights and model card")
     p.add_argument("--report", default=None, help="folder for the loss curve and example PNGs (default: docs/gqcnn or docs/completion)")
     p.set_defaults(func=cmd_train)

@@ -86,8 +86,10 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     """Labelled candidates of one view of ``mesh`` (world frame, resting on z = 0).
 
     Returns arrays over G candidates: crops (G, CROP, CROP) float16 (depth minus grasp depth, m),
-    quality (G,), bins (G,), depths (G,) m, ``positive`` (G,) bool, and ``poses`` (G, 4, 4) the
-    labelled (snapped) grasps in the world frame, which shards do not store; nothing balanced yet.
+    quality (G,), bins (G,), depths (G,) m, ``positive`` (G,) bool, ``clear_of_table`` (G,) bool
+    (the swept hand stays above the table, analytic.clear_of_table: the grasps a planner that knows
+    the table plane would ask the network about), and ``poses`` (G, 4, 4) the labelled (snapped)
+    grasps in the world frame, which shards do not store; nothing balanced yet.
     """
     scene = analytic.SceneGeometry([mesh], cast_table=True)
     distance = float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid))
@@ -120,7 +122,7 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     quality[free] = analytic.robust_quality(scene, poses[free], rng, QUALITY_SAMPLES)
     return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
             "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
-            "positive": quality >= POSITIVE_QUALITY, "poses": poses}
+            "positive": quality >= POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses}
 
 
 def balance(view: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
@@ -161,7 +163,7 @@ def make_shard(config: DatagenConfig, shard: int) -> dict[str, np.ndarray]:
         candidates += len(view["quality"])
         parts.append({key: value[keep] for key, value in view.items()} | {"object": np.full(len(keep), k, np.int32)})
     out = {key: np.concatenate([p[key] for p in parts]) if parts else np.zeros((0,)) for key in
-           ("crops", "quality", "bins", "depths", "positive", "object")}
+           ("crops", "quality", "bins", "depths", "positive", "clear_of_table", "object")}
     if not parts:
         out["crops"] = np.zeros((0, CROP, CROP), np.float16)
     out["names"] = np.array(_shard_names(config, shard))
@@ -177,4 +179,4 @@ def generate(config: DatagenConfig, out: Path, workers: int = 2, ray_address: st
 
 def load_shards(folder: Path) -> dict[str, np.ndarray]:
     """Every shard of a dataset folder concatenated; ``object`` becomes an index into ``names``."""
-    return shards.load(folder, ("crops", "quality", "bins", "depths", "positive", "object"), "datagen gqcnn")
+    return shards.load(folder, ("crops", "quality", "bins", "depths", "positive", "clear_of_table", "object"), "datagen gqcnn")

@@ -41,6 +41,7 @@ class TrainConfig:
     seed: int = 0
     max_minutes: float = 60.0
     threads: int = 2
+    clear_of_table_only: bool = False  # train and pick the epoch on grasps whose swept hand stays above the table
 
 
 def _dihedral() -> list[tuple[bool, bool, bool, np.ndarray]]:
@@ -132,6 +133,8 @@ def _train(config: TrainConfig, out: Path, name: str, log_every: int = 50, repor
         data, val = _split_by_object(data)
         n_val_objects = int(n_train_objects - int(n_train_objects * 0.9))
         n_train_objects -= n_val_objects
+    if config.clear_of_table_only:  # the planner drops the rest by its own table check (ranking, policy depth limit)
+        data, val = ({k: v[d["clear_of_table"]] if k != "names" else v for k, v in d.items()} for d in (data, val))
     crops = torch.from_numpy(data["crops"])
     bins = torch.from_numpy(data["bins"].astype(np.int64))
     labels = torch.from_numpy(data["positive"].astype(np.float32))
@@ -235,12 +238,15 @@ def _score_dataset(model: fcgqcnn.FCGQCNN, config: DatagenConfig, data_dir: Path
     data = load_shards(data_dir)
     scores = predict(model, data["crops"], data["bins"])
     labels = data["positive"].astype(bool)
+    clear = data["clear_of_table"].astype(bool)
     per_object = {}
     for k, name in enumerate(data["names"]):
         sel = data["object"] == k
         if sel.any():
             per_object[str(name)] = classification_metrics(labels[sel], scores[sel])
-    return classification_metrics(labels, scores), per_object, summary
+    metrics = classification_metrics(labels, scores)
+    metrics["clear_of_table"] = classification_metrics(labels[clear], scores[clear])
+    return metrics, per_object, summary
 
 
 CHECK = {"views_per_object": 1, "seed": 7, "objects": 3}  # the model card's fast-subset figure (tests)
@@ -313,7 +319,7 @@ def evaluate_objects(model_name: str, spec: str, views: str | None, out: Path, s
                          "views_per_object": CHECK["views_per_object"], **{k: check[k] for k in ("balanced_accuracy", "ap", "n")}}
         path.write_text(json.dumps(card, indent=1))
         write_card_markdown(card, path.with_suffix(".md"))
-    return {k: metrics[k] for k in ("balanced_accuracy", "precision", "recall", "ap", "n", "positives")}
+    return {k: metrics[k] for k in ("balanced_accuracy", "precision", "recall", "ap", "n", "positives", "clear_of_table")}
 
 
 def plot_per_object(per_object: dict, path: Path, title: str) -> None:

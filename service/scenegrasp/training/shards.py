@@ -96,6 +96,10 @@ def load(folder: Path, keys: tuple[str, ...], command: str) -> dict[str, np.ndar
     parts, names = [], []
     for f in files:
         with np.load(f) as z:
+            missing = [k for k in keys if k not in z.files]
+            if missing:
+                raise ValueError(f"{f} has no {', '.join(missing)}: it was written by an older `scenegrasp {command}`; "
+                                 "synthesize the dataset again")
             part = {k: z[k] for k in keys}
             part["object"] = part["object"] + len(names)
             names.extend(str(n) for n in z["names"])

@@ -36,6 +36,7 @@ FRICTION_MEAN, FRICTION_SIGMA = 0.5, 0.1
 DEPTHS = (-0.007, 0.0, 0.015)  # m, TCP moved this far past the contact midpoint along the approach (negative: shallower, still on the pad)
 PAD_GRID = 3
 PATCH_DEPTH = 0.001  # m, rays stopping this close to the first touch share the contact patch
+TABLE_MARGIN = 0.002  # m, the swept hand's lowest corner must stay this far above the table
 
 
 @dataclass
@@ -122,18 +123,30 @@ def _corners(half: np.ndarray) -> np.ndarray:
     return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
 
 
+def _swept_corners(parts: list, poses: np.ndarray) -> list[np.ndarray]:
+    """Per swept part, its box corners in the world at ``poses`` (G, 4, 4): (G, 8, 3) m each."""
+    return [np.einsum("gij,kj->gki", poses[:, :3, :3], centre + _corners(half)) + poses[:, None, :3, 3]
+            for _, centre, half in parts]
+
+
+def _above_table(corners: list[np.ndarray], table_z: float) -> np.ndarray:
+    return np.all([c[:, :, 2].min(axis=1) > table_z + TABLE_MARGIN for c in corners], axis=0)
+
+
+def clear_of_table(poses: np.ndarray, table_z: float = 0.0) -> np.ndarray:
+    """(G,) True where the open hand, swept from its pre-grasp pose to ``poses`` (G, 4, 4), stays
+    above the table plane z = ``table_z``: collision_free's table test alone."""
+    return _above_table(_swept_corners(_swept_parts(), poses), table_z)
+
+
 def collision_free(scene: SceneGeometry, poses: np.ndarray) -> np.ndarray:
     """(G,) True where the open hand, swept from its pre-grasp pose to ``poses`` (G, 4, 4),
     touches neither an object nor the table."""
-    free = np.ones(len(poses), bool)
-    # every swept part's box corners in the world: the table check, and the broad phase (the
+    # every swept part's box corners in the world: the table test, and the broad phase (the
     # parts' and meshes' axis-aligned boxes) before fcl's exact test
     parts = _swept_parts()
-    corners = []  # per part (G, 8, 3)
-    for _, centre, half in parts:
-        pts = centre + _corners(half)  # (8, 3) in TCP frame
-        corners.append(np.einsum("gij,kj->gki", poses[:, :3, :3], pts) + poses[:, None, :3, 3])
-        free &= corners[-1][:, :, 2].min(axis=1) > scene.table_z + 0.002
+    corners = _swept_corners(parts, poses)
+    free = _above_table(corners, scene.table_z)
     box_lo, box_hi = np.stack([c.min(axis=1) for c in corners]), np.stack([c.max(axis=1) for c in corners])  # (P, G, 3)
     near = (np.all(scene.bounds[:, 0] <= box_hi[:, :, None], axis=-1)
             & np.all(scene.bounds[:, 1] >= box_lo[:, :, None], axis=-1))  # (P, G, M) part g may touch mesh m
