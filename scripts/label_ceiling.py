@@ -38,7 +38,7 @@ from tqdm import tqdm
 
 from scenegrasp.core.grasping import analytic, fcgqcnn
 from scenegrasp.sim.objects import object_names
-from scenegrasp.training.gqcnn_data import POSITIVE_QUALITY, QUALITY_SAMPLES, SHARD_OBJECTS, DatagenConfig, labelled_views
+from scenegrasp.training.gqcnn_data import POSITIVE_QUALITY, QUALITY_SAMPLES, DatagenConfig, labelled_views
 from scenegrasp.training.gqcnn_train import predict
 
 
@@ -67,9 +67,8 @@ def main() -> None:
                            seed=args.seed)
     reference_rng = np.random.default_rng([args.seed, 7919])
     label, reference, score, kind = [], [], [], []
-    n_shards = -(-len(config.objects) // SHARD_OBJECTS)
     with tqdm(total=len(config.objects) * args.views_per_object, desc="views", unit="view") as bar:
-        for shard in range(n_shards):
+        for shard in range(config.n_shards):
             for _, mesh, view, keep in labelled_views(config, shard):
                 bar.update()
                 if len(keep) == 0:
@@ -77,7 +76,7 @@ def main() -> None:
                 scene = analytic.SceneGeometry([mesh], cast_table=True)
                 poses = view["poses"][keep]
                 ref = np.zeros(len(keep))
-                free = analytic.collision_free(scene, poses)  # deterministic: the label's own collision test
+                free = view["collision_free"][keep]  # the label's own collision test
                 ref[free] = analytic.robust_quality(scene, poses[free], reference_rng, args.samples)
                 kind.append(np.where(~view["clear_of_table"][keep], "table", np.where(~free, "object", "free")))
                 label.append(view["positive"][keep])

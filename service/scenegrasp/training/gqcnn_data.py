@@ -54,6 +54,7 @@ AXIS_TILT = np.deg2rad(20.0)
 POSITIVE_QUALITY = 0.5
 MIN_NEGATIVES = 8
 SHARD_OBJECTS = 8
+SHARD_KEYS = ("crops", "quality", "bins", "depths", "positive", "clear_of_table", "object")  # per grasp, in every shard
 QUALITY_SAMPLES = 32
 RANDOM_DEPTH = (-0.01, 0.04)  # m, random candidates' TCP depth past the surface seen at their pixel
 ANTIPODAL_DEPTH = (-0.01, 0.02)  # m, antipodal candidates' TCP depth past the contact midpoint
@@ -88,8 +89,9 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     Returns arrays over G candidates: crops (G, CROP, CROP) float16 (depth minus grasp depth, m),
     quality (G,), bins (G,), depths (G,) m, ``positive`` (G,) bool, ``clear_of_table`` (G,) bool
     (the swept hand stays above the table, analytic.clear_of_table: the grasps a planner that knows
-    the table plane would ask the network about), and ``poses`` (G, 4, 4) the labelled (snapped)
-    grasps in the world frame, which shards do not store; nothing balanced yet.
+    the table plane would ask the network about), and, which shards do not store, ``poses``
+    (G, 4, 4) the labelled (snapped) grasps in the world frame and ``collision_free`` (G,) bool;
+    nothing balanced yet.
     """
     scene = analytic.SceneGeometry([mesh], cast_table=True)
     distance = float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid))
@@ -122,7 +124,8 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     quality[free] = analytic.robust_quality(scene, poses[free], rng, QUALITY_SAMPLES)
     return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
             "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
-            "positive": quality >= POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses}
+            "positive": quality >= POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses,
+            "collision_free": free}
 
 
 def balance(view: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
@@ -161,9 +164,8 @@ def make_shard(config: DatagenConfig, shard: int) -> dict[str, np.ndarray]:
     parts, candidates = [], 0
     for k, _, view, keep in labelled_views(config, shard):
         candidates += len(view["quality"])
-        parts.append({key: value[keep] for key, value in view.items()} | {"object": np.full(len(keep), k, np.int32)})
-    out = {key: np.concatenate([p[key] for p in parts]) if parts else np.zeros((0,)) for key in
-           ("crops", "quality", "bins", "depths", "positive", "clear_of_table", "object")}
+        parts.append({key: view[key][keep] for key in SHARD_KEYS if key != "object"} | {"object": np.full(len(keep), k, np.int32)})
+    out = {key: np.concatenate([p[key] for p in parts]) if parts else np.zeros((0,)) for key in SHARD_KEYS}
     if not parts:
         out["crops"] = np.zeros((0, CROP, CROP), np.float16)
     out["names"] = np.array(_shard_names(config, shard))
@@ -179,4 +181,4 @@ def generate(config: DatagenConfig, out: Path, workers: int = 2, ray_address: st
 
 def load_shards(folder: Path) -> dict[str, np.ndarray]:
     """Every shard of a dataset folder concatenated; ``object`` becomes an index into ``names``."""
-    return shards.load(folder, ("crops", "quality", "bins", "depths", "positive", "clear_of_table", "object"), "datagen gqcnn")
+    return shards.load(folder, SHARD_KEYS, "datagen gqcnn")
