@@ -275,3 +275,30 @@ def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_gra
     assert len(by_mean) > 3 and sorted(g.quality for g in by_mean) == sorted(g.quality for g in by_support)
     with pytest.raises(ValueError, match="unknown sample order 'best'"):
         GraspPipeline("cpu", sample_order="best")
+
+
+def test_baseline_table_check_drops_grasps_into_the_table():
+    """From 30 deg the baseline's grasps approach along the camera's axis, many with the hand
+    into the table; with the check every grasp it keeps clears the table plane."""
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.core.geometry import invert
+    from scenegrasp.core.grasping.analytic import clear_of_table
+    from scenegrasp.core.perception import locate
+    from scenegrasp.core.pipeline import GraspPipeline
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import capture, single_object_scene
+
+    world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
+    with DepthRenderer(world) as renderer:
+        frame = capture(world, renderer, real_camera_pose(30), KINECT, np.random.default_rng(0))
+    to_cell = invert(locate(frame, frame.cell).cell_pose)
+    pipeline = GraspPipeline("cpu")
+    clear = {}
+    for check in (False, True):
+        pipeline.baseline_table_check = check
+        result = pipeline.plan(frame, "baseline", max_grasps=20, seed=0)
+        assert result.grasps, f"table check {check}: no grasp"
+        clear[check] = clear_of_table(np.array([to_cell @ g.pose for g in result.grasps]))
+        assert (result.diagnostics["dropped_collision_count"] > 0) == check
+    assert not clear[False].all() and clear[True].all()

@@ -145,7 +145,7 @@ def cmd_bench(args) -> int:
 
     for name in args.planner.split(","):
         planner = make_planner(name, objects, args.seed, precision=args.precision, mc_samples=args.mc_samples,
-                               sample_order=args.sample_order)
+                               sample_order=args.sample_order, baseline_table_check=args.baseline_table_check)
         if kind == "single":
             trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view, args.world_frame, args.camera)
         else:
@@ -155,7 +155,7 @@ def cmd_bench(args) -> int:
     meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
             "world_frame": args.world_frame, "camera": args.camera,
             "precision": resolve_precision(args.precision, "cpu"), "mc_samples": args.mc_samples,
-            "sample_order": args.sample_order}  # the format the planners ran in
+            "sample_order": args.sample_order, "baseline_table_check": args.baseline_table_check}  # the format the planners ran in
     if kind == "single":
         result = report.write_single(out, all_trials, meta)
     else:
@@ -363,6 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample-order", default="mean", choices=SAMPLE_ORDERS,
                    help="single, clutter: reorder stg's and sag's ranked grasps by their support across the Monte-Carlo "
                         "samples (core/grasping/ranking.py; mean: not at all)")
+    p.add_argument("--baseline-table-check", action="store_true",
+                   help="single, clutter: the baseline (fcgqcnn) drops grasps whose swept hand enters the table plane "
+                        "(default: reach alone, the paper's baseline)")
     p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
     p.add_argument("--clutter", type=int, default=0, help="cell: objects per scene drawn from --objects (0: one object per trial)")
     p.add_argument("--dynamics", type=float, default=0.5, help="cell: the arm's relative dynamics factor")

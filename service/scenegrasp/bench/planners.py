@@ -11,7 +11,8 @@
   (the minor principal axis of its points seen from above): the floor. It sees only the depth.
 - ``fcgqcnn``: the paper's baseline: the grasp network (shipped model ``top``) on the real
   camera's depth image, objects segmented by perception; grasps approach along the camera's
-  optical axis. ``stg``, ``sag`` (grasp network ``all``) and ``sag-top``: the scene-completion
+  optical axis (with ``baseline_table_check``, those whose hand would enter the table are
+  dropped). ``stg``, ``sag`` (grasp network ``all``) and ``sag-top``: the scene-completion
   pipeline (pipeline.py), which ranks with the same centre-of-mass term on the completed
   meshes. All three keep only grasps the Panda can reach.
 """
@@ -114,7 +115,7 @@ class PipelinePlanner:
 
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options) -> Planner:
     """The benchmark planner ``name``; ``pipeline_options`` go to the pipeline's planners
-    (GraspPipeline: precision, mc_samples, sample_order)."""
+    (GraspPipeline: precision, mc_samples, sample_order, baseline_table_check)."""
     if name == "oracle":
         return OraclePlanner(objects, seed)
     if name == "naive":

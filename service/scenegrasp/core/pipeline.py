@@ -11,7 +11,8 @@ into the world at the end. Each answer carries ``diagnostics``: what every stage
 nothing is left, which stage emptied it (``empty_stage``).
 
 Methods: ``baseline`` runs the grasp network on the input view itself (the paper's FC-GQ-CNN
-baseline; no completion, so only reach is checked); ``stg`` uses the top view of the completed
+baseline; no completion, so only reach is checked, and with ``baseline_table_check`` the swept
+hand against the table plane too); ``stg`` uses the top view of the completed
 scene; ``sag`` the 6 dodecahedron views, with the grasp network trained on hemisphere views
 (``all``) by default, or on top views (``sag_network="top"``), the paper's configuration.
 """
@@ -123,11 +124,13 @@ class GraspPipeline:
     cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot
     base frame and the table is estimated). ``sample_order`` (ranking.SAMPLE_ORDERS): how the
     ranked grasps of stg and sag are reordered by their support across the Monte-Carlo samples
-    ("mean": not at all)."""
+    ("mean": not at all). ``baseline_table_check``: the baseline drops grasps whose swept hand
+    enters the table plane (the paper's baseline, the default, checks reach alone)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
                  completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
-                 precision: str = DEFAULT_PRECISION, mc_samples: int | None = None, sample_order: str = "mean"):
+                 precision: str = DEFAULT_PRECISION, mc_samples: int | None = None, sample_order: str = "mean",
+                 baseline_table_check: bool = False):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
 
@@ -147,6 +150,7 @@ class GraspPipeline:
         self.check_reach = check_reach
         check_sample_order(sample_order)  # an unknown order fails here, not in a plan
         self.sample_order = sample_order
+        self.baseline_table_check = baseline_table_check
         self._arms: dict[str, ArmReach] = {}
         self.model = {"gqcnn_top": top_model, "gqcnn_all": all_model if self.policies["all"] is not self.policies["top"] else top_model,
                       "completion": completion_model if self.completer is not None else "", "precision": self.precision}
@@ -184,7 +188,8 @@ class GraspPipeline:
             objects = [_found(k + 1, points[r], located.cell_pose) for k, r in enumerate(regions)]
             grasps = self._grasp_input_view(frame, pixels, regions)
             clock.lap("grasp")
-            scene, centres = None, None
+            scene = SceneGeometry([]) if self.baseline_table_check else None  # no meshes: the table plane z = 0 alone
+            centres = None
         else:
             completions = self._complete(points, regions, frame.camera_pose, seed)
             meshes = {k: c.mesh for k, c in completions.items()}
