@@ -1,6 +1,7 @@
 """Pipeline stages that need no trained weights: views, reach, ranking, request validation."""
 
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -277,28 +278,57 @@ def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_gra
         GraspPipeline("cpu", sample_order="best")
 
 
-def test_baseline_table_check_drops_grasps_into_the_table():
-    """From 30 deg the baseline's grasps approach along the camera's axis, many with the hand
-    into the table; with the check every grasp it keeps clears the table plane."""
+
+@pytest.fixture(scope="module")
+def brick_30():
+    """The foam brick seen from 30 deg: the baseline's grasps approach along the camera's axis,
+    many with the hand into the table."""
     from scenegrasp.core.camera import KINECT
-    from scenegrasp.core.geometry import invert
-    from scenegrasp.core.grasping.analytic import clear_of_table
-    from scenegrasp.core.perception import locate
-    from scenegrasp.core.pipeline import GraspPipeline
     from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
     from scenegrasp.sim.objects import load_objects
     from scenegrasp.sim.scenes import capture, single_object_scene
 
     world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
     with DepthRenderer(world) as renderer:
-        frame = capture(world, renderer, real_camera_pose(30), KINECT, np.random.default_rng(0))
+        return capture(world, renderer, real_camera_pose(30), KINECT, np.random.default_rng(0))
+
+
+def _clear_in_cell(frame, grasps) -> np.ndarray:
+    """(G,) analytic.clear_of_table of world-frame grasps, tested in the frame's cell (table z = 0)."""
+    from scenegrasp.core.geometry import invert
+    from scenegrasp.core.grasping.analytic import clear_of_table
+    from scenegrasp.core.perception import locate
+
     to_cell = invert(locate(frame, frame.cell).cell_pose)
+    return clear_of_table(np.array([to_cell @ g.pose for g in grasps]))
+
+
+def test_baseline_table_check_drops_grasps_into_the_table(brick_30):
+    """With the check every grasp the baseline keeps clears the table plane."""
+    from scenegrasp.core.pipeline import GraspPipeline
+
     pipeline = GraspPipeline("cpu")
     clear = {}
     for check in (False, True):
         pipeline.baseline_table_check = check
-        result = pipeline.plan(frame, "baseline", max_grasps=20, seed=0)
+        result = pipeline.plan(brick_30, "baseline", max_grasps=20, seed=0)
         assert result.grasps, f"table check {check}: no grasp"
-        clear[check] = clear_of_table(np.array([to_cell @ g.pose for g in result.grasps]))
+        clear[check] = _clear_in_cell(brick_30, result.grasps)
         assert (result.diagnostics["dropped_collision_count"] > 0) == check
     assert not clear[False].all() and clear[True].all()
+
+
+def test_policy_of_a_network_trained_clear_of_the_table_rules_out_grasps_into_it(brick_30):
+    """A network whose card says clear_of_table_only never proposes a grasp into the table, so the
+    baseline's table check has nothing left to drop; the shipped network's card does not say so."""
+    from scenegrasp.core.grasping.policy import GraspPolicy
+    from scenegrasp.core.pipeline import GraspPipeline
+
+    clear6 = Path(__file__).parents[1] / "docs" / "gqcnn" / "clear_of_table" / "gqcnn_clear6.pt"
+    assert GraspPolicy(str(clear6)).clear_of_table_only
+    pipeline = GraspPipeline("cpu", baseline_table_check=True)
+    assert not pipeline.policies["top"].clear_of_table_only
+    pipeline.policies["top"].clear_of_table_only = True  # the shipped weights, asked only about grasps clear of the table
+    result = pipeline.plan(brick_30, "baseline", max_grasps=20, seed=0)
+    assert result.grasps and _clear_in_cell(brick_30, result.grasps).all()
+    assert result.diagnostics["dropped_collision_count"] == 0

@@ -230,7 +230,8 @@ class GraspPipeline:
         mask = np.zeros(frame.depth.shape, np.int32)
         for k, r in enumerate(regions):
             mask[pixels[r, 0], pixels[r, 1]] = k + 1
-        result = self.policies["top"].plan(frame.depth, frame.intrinsics, frame.camera_pose, mask, top_k=50, view="input")
+        result = self.policies["top"].plan(frame.depth, frame.intrinsics, frame.camera_pose, mask, top_k=50, view="input",
+                                           table_z=0.0)
         return [g for g in result.grasps if g.pose[2, 2] <= MAX_APPROACH_UP]
 
     def _complete(self, points: np.ndarray, regions: list[np.ndarray], camera_pose: np.ndarray, seed: int) -> dict[int, Completion]:
@@ -252,7 +253,7 @@ class GraspPipeline:
         grasps = []
         for view in views:
             result = policy.plan(view.depth, view.intrinsics, view.camera_pose, view.mask, top_k=30, view=view.name,
-                                 geometry=view.geometry)
+                                 geometry=view.geometry, table_z=scene.table_z)
             grasps += [replace(g, object_id=kept[g.object_id - 1]) for g in result.grasps]
         clock.lap("grasp")
         return scene, grasps, views

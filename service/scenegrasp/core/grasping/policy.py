@@ -26,7 +26,11 @@ For each object of the mask (or for the whole valid image when there is no mask)
    lies closer than NMS_RADIUS and fewer than ANGLE_SEPARATION bins from it) and the top-k of
    what remains. Local maxima of the best angle alone kept one grasp per smooth quality hill (one
    per apple or box top) at one angle, and ranking had nothing to fall back on when that one
-   collided (the hand closing across a bottle's long side);
+   collided (the hand closing across a bottle's long side). A network trained on grasps clear
+   of the table alone (its card's ``clear_of_table_only``, `train gqcnn --clear-of-table-only`)
+   never learnt that a grasp into the table fails: given the table plane (``table_z``), cells
+   and angles whose swept hand enters it are ruled out before the suppression, or they fill the
+   top-k and the pipeline's collision check leaves nothing (docs/gqcnn/clear_of_table);
 4. turn each into a 6-DoF grasp in the world (approach along the optical axis, docs/conventions.md TCP
    frame), with the jaw opening read off the depth profile along the closing axis.
 """
@@ -43,6 +47,7 @@ from scipy.ndimage import maximum_filter
 from scenegrasp.core import hand
 from scenegrasp.core.camera import Intrinsics
 from scenegrasp.core.grasping import fcgqcnn
+from scenegrasp.core.grasping.analytic import clear_of_table
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.image_grasps import CROP, PIXEL_SIZE, STRIDE, bin_angles, crop_centres, fill_holes, image_grasp_poses, resample_to_metric
 from scenegrasp.core.precision import inference, network_format
@@ -73,14 +78,17 @@ class GraspPolicy:
         self.net = self.net.to(memory_format=torch.channels_last)  # core/precision.py: the layout oneDNN runs fastest
         self.device, self.precision = device, network_format(precision, device, "grasp")
         self.name = str(model)
+        self.clear_of_table_only = bool(self.card.get("config", {}).get("clear_of_table_only", False))
 
     def plan(self, depth: np.ndarray, intr: Intrinsics, camera_pose: np.ndarray, mask: np.ndarray | None = None,
-             top_k: int = 20, view: str = "", geometry: np.ndarray | None = None) -> PolicyResult:
+             top_k: int = 20, view: str = "", geometry: np.ndarray | None = None, table_z: float | None = None) -> PolicyResult:
         """Ranked grasps (best first) from depth (H, W) m, intrinsics, camera-to-world pose (4, 4)
         and an optional object mask (H, W) int (0 = not an object, k > 0 = object k). ``geometry``
         (H, W) m: the noise-free depth of the same view where it is known (a rendered view of the
         estimated scene); the network still sees ``depth``, but each grasp is placed at its depth
-        below the surface at its centre in ``geometry``, and the fingertips' limit is read off it."""
+        below the surface at its centre in ``geometry``, and the fingertips' limit is read off it.
+        ``table_z`` m: the table plane z = table_z in the world, for a network trained on grasps
+        clear of the table alone (step 3 of the module's docstring; ignored for other networks)."""
         timings = {"resample": 0.0, "network": 0.0, "select": 0.0}
         filled = fill_holes(depth)
         if geometry is not None and geometry.shape != depth.shape:
@@ -90,13 +98,14 @@ class GraspPolicy:
             mask = (filled > 0).astype(np.int32)
         candidates = []
         for obj in np.unique(mask[mask > 0]):
-            candidates += self._plan_object(filled, clean, intr, camera_pose, mask == obj, int(obj), top_k, timings)
+            candidates += self._plan_object(filled, clean, intr, camera_pose, mask == obj, int(obj), top_k, timings,
+                                            table_z if self.clear_of_table_only else None)
         candidates.sort(key=lambda g: -g.quality)
         for g in candidates:
             g.view = view
         return PolicyResult(candidates[:top_k], {k: round(v * 1e3, 2) for k, v in timings.items()})
 
-    def _plan_object(self, depth, clean, intr, camera_pose, obj_mask, obj_id, top_k, timings) -> list[Grasp]:
+    def _plan_object(self, depth, clean, intr, camera_pose, obj_mask, obj_id, top_k, timings, table_z) -> list[Grasp]:
         t0 = time.perf_counter()
         z = depth[obj_mask]
         z = z[z > 0]
@@ -134,6 +143,11 @@ class GraspPolicy:
         prob = np.where(feasible[:, None], prob, 0.0)
         d_best, q = choose_depths(prob)  # (A, H', W') each
         q = np.where(on_cells, q, 0.0)
+        if table_z is not None and q.any():  # the network's domain: grasps clear of the table (step 3)
+            a, r, c = np.nonzero(q > 0)
+            poses = image_grasp_poses(u[r, c], v[r, c], bin_angles()[a], depths[d_best[a, r, c]] + shift[r, c], metric, camera_pose)
+            into_table = ~clear_of_table(poses, table_z)
+            q[a[into_table], r[into_table], c[into_table]] = 0.0
         bins, rows, cols = greedy_nms(q, NMS_RADIUS / PIXEL_SIZE / STRIDE, ANGLE_SEPARATION, top_k)
         us, vs = u[rows, cols], v[rows, cols]
         angles, gdepths = bin_angles()[bins], depths[d_best[bins, rows, cols]]
