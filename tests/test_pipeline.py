@@ -278,7 +278,6 @@ def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_gra
         GraspPipeline("cpu", sample_order="best")
 
 
-
 @pytest.fixture(scope="module")
 def brick_30():
     """The foam brick seen from 30 deg: the baseline's grasps approach along the camera's axis,
