@@ -16,7 +16,9 @@ object is still held, then (given a ``drop_pose``) carry it there (``carry_poses
 paper executes the first kinematically feasible grasp), skipping those the network rates below
 MIN_QUALITY: in the benchmark, STG and SAG grasps rated under 0.5 held in 3 of 22 single-object
 trials and 0 of 92 clutter attempts (those rated 0.5 or more: 241 of 263 and 100 of 113), so a
-robot is better off asking again. Adapters: ``adapters.franky`` (a Franka FR3 or Panda through
+robot is better off asking again. Given the ``FailedGrasps`` of earlier attempts, it tries grasps
+like one that failed on this table last: a grasp that closed on nothing leaves the scene as it
+was, and the next look plans nearly the same grasp again. Adapters: ``adapters.franky`` (a Franka FR3 or Panda through
 franky), and the floating hand of the simulated world in the server package
 (``scenegrasp.sim.adapter``) for tests.
 """
@@ -32,6 +34,9 @@ from scenegrasp_client.franka import LIFT, MAX_OPENING, STANDOFF
 
 MIN_QUALITY = 0.5  # the grasp network's success probability below which a grasp is not tried (its label threshold)
 OPEN_MARGIN = 0.02  # m, the jaws open this much wider than the planned width (a real cell's neighbours stay untouched)
+SAME_GRASP_DISTANCE = 0.05  # m between TCPs of grasps FailedGrasps counts as alike (with SAME_GRASP_ANGLE)
+SAME_GRASP_ANGLE = np.deg2rad(20.0)  # rad between approach axes and between closing axes (either way round)
+FAILED_STAGES = ("approach", "close", "lift", "slipped")  # execution stages after which a grasp counts as failed
 
 
 class MotionAdapter(Protocol):
@@ -57,6 +62,34 @@ class ExecutionResult:
     held: bool
     stage: str
     grasp_index: int = 0
+
+
+class FailedGrasps:
+    """The TCP poses (4, 4) of grasps that failed on this table, in the frame the grasps are told
+    in. A grasp is like a failed one when its TCP lies within SAME_GRASP_DISTANCE of it and its
+    approach and closing axes within SAME_GRASP_ANGLE of it. In the val clutter benchmark runs
+    (docs/bench/clutter_val and clutter_val_210), 38 of STG's and SAG's 176 grasps that came
+    right after a failed one were like it, and 9 of those held (24 %); the others held in 58 %."""
+
+    def __init__(self):
+        self.poses: list[np.ndarray] = []
+
+    def add(self, tcp_pose: np.ndarray) -> None:
+        self.poses.append(np.array(tcp_pose, float))
+
+    def like_one(self, tcp_pose: np.ndarray) -> bool:
+        pose = np.asarray(tcp_pose, float)
+        for failed in self.poses:
+            if (np.linalg.norm(failed[:3, 3] - pose[:3, 3]) < SAME_GRASP_DISTANCE
+                    and failed[:3, 2] @ pose[:3, 2] > np.cos(SAME_GRASP_ANGLE)
+                    and abs(failed[:3, 1] @ pose[:3, 1]) > np.cos(SAME_GRASP_ANGLE)):
+                return True
+        return False
+
+    def order(self, grasps: Sequence) -> list[int]:
+        """Indices of ``grasps`` (each with ``pose``) in the order to try them: as ranked, those like a failed one last."""
+        alike = [self.like_one(g.pose) for g in grasps]
+        return [k for k in range(len(grasps)) if not alike[k]] + [k for k in range(len(grasps)) if alike[k]]
 
 
 def pre_grasp(tcp_pose: np.ndarray, standoff: float = STANDOFF) -> np.ndarray:
@@ -119,16 +152,21 @@ def _release(adapter: MotionAdapter, held: bool, stage: str) -> ExecutionResult:
 
 def execute_first_feasible(adapter: MotionAdapter, grasps: Sequence, standoff: float = STANDOFF,
                            lift: float = LIFT, min_quality: float = MIN_QUALITY,
-                           drop_pose: np.ndarray | None = None) -> ExecutionResult:
-    """Try ``grasps`` (each with ``pose``, ``width`` and ``quality``) best first; skip those rated
-    below ``min_quality`` (0 tries every one) and those whose pre-grasp pose cannot be reached."""
+                           drop_pose: np.ndarray | None = None, failed: FailedGrasps | None = None) -> ExecutionResult:
+    """Try ``grasps`` (each with ``pose``, ``width`` and ``quality``) best first, those like one in
+    ``failed`` last; skip those rated below ``min_quality`` (0 tries every one) and those whose
+    pre-grasp pose cannot be reached. The executed grasp joins ``failed`` when it fails at one of
+    FAILED_STAGES."""
     tried = False
-    for k, grasp in enumerate(grasps):
+    for k in failed.order(grasps) if failed is not None else range(len(grasps)):
+        grasp = grasps[k]
         if grasp.quality < min_quality:
             continue
         tried = True
         result = execute_grasp(adapter, grasp, standoff, lift, drop_pose)
         if result.stage != "pre-grasp":
             result.grasp_index = k
+            if failed is not None and result.stage in FAILED_STAGES:
+                failed.add(grasp.pose)
             return result
     return ExecutionResult(False, "pre-grasp" if tried else "quality", -1)

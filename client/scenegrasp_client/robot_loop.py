@@ -6,7 +6,8 @@
 Each attempt: move to where the camera sees the table (home for a fixed camera, the cell's
 ``view_pose`` for a camera on the hand), capture, plan through the server (gRPC by default),
 execute the first feasible grasp (motion.execute_first_feasible), check it is held after the
-lift, carry it to ``drop_pose`` and open. The loop ends when the planner finds no object on the
+lift, carry it to ``drop_pose`` and open. Grasps like one that failed in an earlier attempt are
+tried after the others (motion.FailedGrasps). The loop ends when the planner finds no object on the
 table ("clear"), or after ``attempts`` attempts. It runs unchanged on a real cell: the arm is any
 MotionAdapter with ``tcp_pose()`` (adapters.franky.FrankyArm), the camera any cameras.DepthCamera.
 
@@ -28,7 +29,7 @@ from typing import Callable
 import numpy as np
 
 from scenegrasp_client.cameras import DepthCamera, HttpDepthCamera
-from scenegrasp_client.motion import MIN_QUALITY, execute_first_feasible
+from scenegrasp_client.motion import MIN_QUALITY, FailedGrasps, execute_first_feasible
 from scenegrasp_client.planner import PlannerClient, PlannerError, pose_from_json, pose_json
 
 CAMERA_MODES = ("fixed", "wrist")  # a camera fixed in the cell (eye-to-hand) or riding on the hand (eye-in-hand)
@@ -109,6 +110,7 @@ def clear_table(arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCel
                 on_attempt: Callable[[Attempt], None] | None = None) -> list[Attempt]:
     """Pick until the planner sees no object or ``attempts`` are used; the attempts made."""
     done: list[Attempt] = []
+    failed = FailedGrasps()
     for k in range(attempts):
         t0 = time.perf_counter()
         depth, K, camera_pose = look(arm, camera, cell)
@@ -123,7 +125,7 @@ def clear_table(arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCel
         else:
             if hasattr(arm, "reset_diagnostics"):  # FrankyArm: this attempt's close and errors, not the last one's
                 arm.reset_diagnostics()
-            result = execute_first_feasible(arm, answer.grasps, min_quality=min_quality, drop_pose=cell.drop_pose)
+            result = execute_first_feasible(arm, answer.grasps, min_quality=min_quality, drop_pose=cell.drop_pose, failed=failed)
             attempt = Attempt(k, result.stage, result.held, len(answer.objects), seconds)
             if result.stage != "quality":  # the arm moved
                 seconds["motion"] = time.perf_counter() - t2

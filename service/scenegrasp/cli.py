@@ -150,7 +150,7 @@ def cmd_bench(args) -> int:
             trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view, args.world_frame, args.camera)
         else:
             trials = harness.run_clutter(planner, objects, args.scenes, args.seed, args.mode, args.angles[0], on_view,
-                                         args.world_frame, args.camera)
+                                         args.world_frame, args.camera, args.remember_failures)
         all_trials = [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
     meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
             "world_frame": args.world_frame, "camera": args.camera,
@@ -160,7 +160,8 @@ def cmd_bench(args) -> int:
         result = report.write_single(out, all_trials, meta)
     else:
         sets = harness.clutter_sets(objects, args.scenes, args.seed, args.mode)
-        meta.update(mode=args.mode, scenes=args.scenes, n_objects=len(sets[0]), scene_objects=[[o.name for o in os] for os in sets])
+        meta.update(mode=args.mode, remember_failures=args.remember_failures, scenes=args.scenes, n_objects=len(sets[0]),
+                    scene_objects=[[o.name for o in os] for os in sets])
         result = report.write_clutter(out, all_trials, meta)
     print(json.dumps(result["summary"], indent=1))
     print(f"wrote {out}/results.json, report.md and PNGs")
@@ -366,6 +367,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline-table-check", action="store_true",
                    help="single, clutter: the baseline (fcgqcnn) drops grasps whose swept hand enters the table plane "
                         "(default: reach alone, the paper's baseline)")
+    p.add_argument("--remember-failures", action="store_true",
+                   help="clutter: each round tries grasps like one that failed earlier in it last, as the robot loop does "
+                        "(scenegrasp_client.motion.FailedGrasps; default: no memory, the paper's and VGN's protocols)")
     p.add_argument("--trials", type=int, default=1, help="cell: trials per object (clutter: scenes)")
     p.add_argument("--clutter", type=int, default=0, help="cell: objects per scene drawn from --objects (0: one object per trial)")
     p.add_argument("--dynamics", type=float, default=0.5, help="cell: the arm's relative dynamics factor")

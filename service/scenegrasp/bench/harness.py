@@ -19,6 +19,11 @@ A set of more objects than a scene holds (SCENE_SIZE, e.g. the val objects) give
 own draw of the set's objects that fit the gripper (clutter_sets). Every attempt records the
 object its grasp was aimed at: the one whose surface was nearest the grasp's TCP when the grasp
 was planned. For a grasp that closed on nothing, that is the object it missed.
+
+With ``remember_failures``, a clutter round keeps the robot loop's memory of failed grasps
+(scenegrasp_client.motion.FailedGrasps): the best grasp unlike every grasp that failed earlier in
+the round is executed, and one like them only when no other is left. The paper's and VGN's
+protocols have no such memory, so it is off by default.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from scenegrasp.sim.objects import ObjectModel, oriented_extents
 from scenegrasp.sim.scenes import CAMERAS, PAPER_YAWS_DEG, capture, clutter_scene, place_single
 from scenegrasp.sim.trial import run_trial
 from scenegrasp.sim.world import BOX_HALF, World
-from scenegrasp_client.motion import MIN_QUALITY
+from scenegrasp_client.motion import MIN_QUALITY, FailedGrasps
 
 CLUTTER_BUDGET, VGN_MAX_FAILURES = 12, 2
 EMPTIED_BY = {"table": "no points above the table in the workspace", "segment": "no object segmented",
@@ -105,25 +110,28 @@ def aimed_at(world: World, pose: np.ndarray) -> str:
     return world.objects[min(distances, key=distances.get)].name if distances else ""
 
 
-def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool,
-             change: tuple[np.ndarray, Cell], min_quality: float = 0.0) -> tuple[Grasp | None, object, float, float, str, str]:
+def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool, change: tuple[np.ndarray, Cell],
+             min_quality: float = 0.0, failed: FailedGrasps | None = None) -> tuple[Grasp | None, object, float, float, str, str]:
     """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best
-    grasp rated ``min_quality`` or more in the simulator: (grasp, trial result, planning s,
-    trial wall s, why no grasp was tried: "" when one was, the object it was aimed at)."""
+    grasp rated ``min_quality`` or more in the simulator, those like one in ``failed`` (world
+    frame) last; a grasp that fails joins ``failed``. (grasp, trial result, planning s, trial
+    wall s, why no grasp was tried: "" when one was, the object it was aimed at)."""
     w, cell = change
     told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not is_identity(w) else frame
     t0 = time.perf_counter()
     proposed = planner.plan(told)
-    grasps = [g for g in proposed if g.quality >= min_quality]
+    grasps = [replace(g, pose=invert(w) @ g.pose) if told is not frame else g for g in proposed if g.quality >= min_quality]
     planning = time.perf_counter() - t0
     if not grasps:
         stage = getattr(planner, "empty_stage", "")  # pipeline planners say which stage left no grasp
         why = f"no grasp rated {min_quality:g} or more" if proposed else "no grasp proposed" + (f" ({EMPTIED_BY[stage]})" if stage else "")
         return None, None, planning, 0.0, why, ""
-    best = replace(grasps[0], pose=invert(w) @ grasps[0].pose) if told is not frame else grasps[0]
+    best = grasps[failed.order(grasps)[0]] if failed is not None else grasps[0]
     target = aimed_at(world, best.pose)
     t1 = time.perf_counter()
     result = run_trial(world, best.pose, best.width, rotate=rotate, remove_on_success=remove)
+    if failed is not None and not result.success:
+        failed.add(best.pose)
     return best, result, planning, time.perf_counter() - t1, "", target
 
 
@@ -182,17 +190,18 @@ def clutter_sets(objects: list[ObjectModel], scenes: int, seed: int, mode: str) 
 
 
 def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed: int = 0, mode: str = "box",
-                angle: float = 45.0, on_view=None, world_frame: str = "sim", camera: str = "kinect") -> list[Trial]:
+                angle: float = 45.0, on_view=None, world_frame: str = "sim", camera: str = "kinect",
+                remember_failures: bool = False) -> list[Trial]:
     """Clutter rounds; mode "box" follows the paper, "packed"/"pile" follow VGN (see module doc);
     seen by ``camera``, the planner told of each frame in ``world_frame`` (world_change); the
-    objects of each scene from clutter_sets."""
+    objects of each scene from clutter_sets; ``remember_failures``: each round keeps a FailedGrasps."""
     intrinsics, sensor = CAMERAS[camera]
     trials = []
     vgn = mode in ("packed", "pile")
     sets = clutter_sets(objects, scenes, seed, mode)
     for s in tqdm(range(scenes), desc=f"clutter-{mode}/{planner.name}", unit="scene"):
         world = clutter_scene(sets[s], seed + s, mode)
-        failures = 0
+        failures, failed = 0, FailedGrasps() if remember_failures else None
         with DepthRenderer(world) as renderer:
             for attempt in range(CLUTTER_BUDGET if not vgn else 4 * len(sets[s])):
                 for i in world.present():  # objects that fell off the table are out
@@ -204,7 +213,7 @@ def run_clutter(planner: Planner, objects: list[ObjectModel], scenes: int, seed:
                 frame = capture(world, renderer, real_camera_pose(angle), intrinsics, rng, sensor)
                 change = world_change(world_frame, np.random.default_rng([seed, s, attempt, 1]))
                 grasp, result, planning, wall, why, target = _execute(world, planner, frame, False, True, change,
-                                                                      MIN_QUALITY if vgn else 0.0)
+                                                                      MIN_QUALITY if vgn else 0.0, failed)
                 trial = Trial(planner.name, world.objects[result.object_id].name if result and result.object_id is not None else "",
                               angle, 0.0, bool(result and result.success), result.reason if result else why,
                               planning, wall, scene=s, attempt=attempt, grasp=grasp.to_dict() if grasp else None, aimed_at=target)

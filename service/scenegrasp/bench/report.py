@@ -146,7 +146,8 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
     _bar_chart(out / "per_scene.png", per_scene, "Clearance per scene")
     planners = sorted(summary)
     mode = meta["mode"]
-    lines = [f"# Clutter ({mode}: {meta['scenes']} scenes of {n_objects} objects)", ""]
+    memory = ", failed grasps tried last" if meta.get("remember_failures") else ""
+    lines = [f"# Clutter ({mode}: {meta['scenes']} scenes of {n_objects} objects{memory})", ""]
     if mode == "box":
         lines += ["| | " + " | ".join(planners) + " | " + " | ".join(PAPER_CLUTTER) + " |",
                   "|---" * (1 + len(planners) + len(PAPER_CLUTTER)) + "|",
