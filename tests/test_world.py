@@ -131,3 +131,57 @@ def test_a_clutter_round_ends_where_the_planner_sees_no_object_and_goes_on_where
     assert len(seen_nothing) == 1 and seen_nothing[0].reason == "no grasp proposed (no object segmented)"
     no_grasp = run_clutter(Empty("collision"), objs, scenes=1, mode="box")
     assert len(no_grasp) == CLUTTER_BUDGET and {t.reason for t in no_grasp} == {"no grasp proposed (every grasp collides)"}
+
+
+def _turned_about_approach(pose: np.ndarray, degrees: float, shift_m: float = 0.0) -> np.ndarray:
+    """``pose`` (4, 4) turned by ``degrees`` about its approach (z) axis and moved ``shift_m`` along its x."""
+    c, s = np.cos(np.deg2rad(degrees)), np.sin(np.deg2rad(degrees))
+    return pose @ make_pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), [shift_m, 0.0, 0.0])
+
+
+def test_the_robot_loop_tries_a_grasp_like_one_that_failed_after_the_others(box):
+    """A grasp that closes on nothing joins FailedGrasps. The same grasp planned again, 1 cm off
+    and turned half round about its approach (the jaws are symmetric), then goes after the next
+    ranked grasp, which lifts the box; a grasp 6 cm off or turned a quarter round is another one."""
+    from types import SimpleNamespace
+
+    from scenegrasp.sim.adapter import SimAdapter
+    from scenegrasp_client.motion import FailedGrasps, execute_first_feasible
+
+    world = single_object_scene(box, 0)
+    centre = world.object_pose(0)[:3, 3]
+    down = make_pose(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]), centre + [0, 0, 0.01])
+    beside = down.copy()
+    beside[0, 3] += 0.15  # on the bare table
+    good = SimpleNamespace(pose=down, width=0.08, quality=0.9)
+    failed = FailedGrasps()
+    first = execute_first_feasible(SimAdapter(world), [SimpleNamespace(pose=beside, width=0.08, quality=0.95), good],
+                                   min_quality=0.0, failed=failed)
+    assert (first.held, first.stage, first.grasp_index) == (False, "close", 0) and len(failed.poses) == 1
+    again = SimpleNamespace(pose=_turned_about_approach(beside, 180.0, 0.01), width=0.08, quality=0.95)
+    assert failed.order([again, good]) == [1, 0]
+    second = execute_first_feasible(SimAdapter(world), [again, good], min_quality=0.0, failed=failed)
+    assert (second.held, second.stage, second.grasp_index) == (True, "done", 1) and len(failed.poses) == 1
+    assert not failed.like_one(_turned_about_approach(beside, 90.0)) and not failed.like_one(_turned_about_approach(beside, 0.0, 0.06))
+
+
+def test_a_clutter_round_that_remembers_failures_does_not_repeat_a_grasp_that_closed_on_nothing():
+    """With remember_failures, a round's next attempt after a grasp that closed on nothing executes
+    another grasp, though the planner ranks the failed one first again."""
+    from scenegrasp.bench.harness import run_clutter
+    from scenegrasp.bench.planners import OraclePlanner
+    from scenegrasp.core.grasping.grasp import Grasp
+    from scenegrasp_client.motion import SAME_GRASP_DISTANCE
+
+    beside = make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, -0.22, 0.03])  # straight down on the table, at the workspace's edge
+
+    class MissFirst(OraclePlanner):
+        name = "oracle-miss-first"
+
+        def plan(self, frame):
+            return [Grasp(beside, 0.08, 1.0, -1, "miss")] + super().plan(frame)
+
+    objs = [load_ycb("013_apple")]
+    trials = run_clutter(MissFirst(objs), objs, scenes=1, mode="box", remember_failures=True)
+    assert trials[0].reason == "nothing between the fingers after closing"
+    assert len(trials) > 1 and np.linalg.norm(np.array(trials[1].grasp["matrix"])[:3, 3] - beside[:3, 3]) > SAME_GRASP_DISTANCE
