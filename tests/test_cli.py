@@ -7,6 +7,7 @@ import pytest
 
 from scenegrasp.cli import main
 from scenegrasp.core.frame import Frame
+from scenegrasp.core.geometry import make_pose
 
 
 def test_demo_plans_draws_and_executes(tmp_path, capsys):
@@ -129,11 +130,13 @@ def test_clutter_summary_counts_success_per_grasp_rated_as_the_robot_loop_execut
     from scenegrasp.bench.report import summarise_clutter
     from scenegrasp_client.motion import MIN_QUALITY
 
-    def trial(quality, success):
-        grasp = None if quality is None else {"quality": quality}
-        return {"planner": "stg", "scene": 0, "object": "a" if success else "", "success": success, "grasp": grasp}
+    def trial(attempt, quality, success, x=0.0):
+        grasp = None if quality is None else {"quality": quality, "matrix": make_pose(np.eye(3), [x, 0.0, 0.05]).tolist()}
+        return {"planner": "stg", "scene": 0, "attempt": attempt, "object": "a" if success else "", "success": success, "grasp": grasp}
 
-    trials = [trial(MIN_QUALITY - 0.2, False), trial(MIN_QUALITY + 0.1, True), trial(MIN_QUALITY, False), trial(None, False)]
+    trials = [trial(0, MIN_QUALITY - 0.2, False), trial(1, MIN_QUALITY + 0.1, True, x=0.2), trial(2, MIN_QUALITY, False, x=0.01),
+              trial(3, None, False)]
     summary = summarise_clutter(trials, n_objects=1)["stg"]
     assert summary["grasp_success_rate"] == 0.25 and summary["executed_success_rate"] == 1 / 3
     assert summary["rated_executed"] == 2 and summary["rated_success_rate"] == 0.5
+    assert (summary["repeats"], summary["repeats_held"]) == (1, 0)  # the third grasp is 1 cm from the first, which failed

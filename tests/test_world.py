@@ -167,9 +167,11 @@ def test_the_robot_loop_tries_a_grasp_like_one_that_failed_after_the_others(box)
 
 def test_a_clutter_round_that_remembers_failures_does_not_repeat_a_grasp_that_closed_on_nothing():
     """With remember_failures, a round's next attempt after a grasp that closed on nothing executes
-    another grasp, though the planner ranks the failed one first again."""
-    from scenegrasp.bench.harness import run_clutter
+    another grasp, though the planner ranks the failed one first again; without, the round repeats
+    it to its budget, and the report counts those repeats."""
+    from scenegrasp.bench.harness import CLUTTER_BUDGET, run_clutter, trials_to_dicts
     from scenegrasp.bench.planners import OraclePlanner
+    from scenegrasp.bench.report import summarise_clutter
     from scenegrasp.core.grasping.grasp import Grasp
     from scenegrasp_client.motion import SAME_GRASP_DISTANCE
 
@@ -185,3 +187,8 @@ def test_a_clutter_round_that_remembers_failures_does_not_repeat_a_grasp_that_cl
     trials = run_clutter(MissFirst(objs), objs, scenes=1, mode="box", remember_failures=True)
     assert trials[0].reason == "nothing between the fingers after closing"
     assert len(trials) > 1 and np.linalg.norm(np.array(trials[1].grasp["matrix"])[:3, 3] - beside[:3, 3]) > SAME_GRASP_DISTANCE
+    assert summarise_clutter(trials_to_dicts(trials), n_objects=1)[MissFirst.name]["repeats"] == 0
+    forgetful = run_clutter(MissFirst(objs), objs, scenes=1, mode="box")
+    assert len(forgetful) == CLUTTER_BUDGET and not any(t.success for t in forgetful)
+    summary = summarise_clutter(trials_to_dicts(forgetful), n_objects=1)[MissFirst.name]
+    assert (summary["repeats"], summary["repeats_held"]) == (CLUTTER_BUDGET - 1, 0)

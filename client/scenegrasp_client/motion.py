@@ -18,8 +18,8 @@ MIN_QUALITY: in the benchmark, STG and SAG grasps rated under 0.5 held in 3 of 2
 trials and 0 of 92 clutter attempts (those rated 0.5 or more: 241 of 263 and 100 of 113), so a
 robot is better off asking again. Given the ``FailedGrasps`` of earlier attempts, it tries grasps
 like one that failed on this table last: a grasp that closed on nothing leaves the scene as it
-was, and the next look plans nearly the same grasp again. Adapters: ``adapters.franky`` (a Franka FR3 or Panda through
-franky), and the floating hand of the simulated world in the server package
+was, and the next look plans nearly the same grasp again. Adapters: ``adapters.franky`` (a Franka
+FR3 or Panda through franky), and the floating hand of the simulated world in the server package
 (``scenegrasp.sim.adapter``) for tests.
 """
 

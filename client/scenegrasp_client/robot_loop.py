@@ -7,9 +7,10 @@ Each attempt: move to where the camera sees the table (home for a fixed camera, 
 ``view_pose`` for a camera on the hand), capture, plan through the server (gRPC by default),
 execute the first feasible grasp (motion.execute_first_feasible), check it is held after the
 lift, carry it to ``drop_pose`` and open. Grasps like one that failed in an earlier attempt are
-tried after the others (motion.FailedGrasps). The loop ends when the planner finds no object on the
-table ("clear"), or after ``attempts`` attempts. It runs unchanged on a real cell: the arm is any
-MotionAdapter with ``tcp_pose()`` (adapters.franky.FrankyArm), the camera any cameras.DepthCamera.
+tried after the others (motion.FailedGrasps). The loop ends when the planner finds no object on
+the table ("clear"), or after ``attempts`` attempts. It runs unchanged on a real cell: the arm is
+any MotionAdapter with ``tcp_pose()`` (adapters.franky.FrankyArm), the camera any
+cameras.DepthCamera.
 
 Frames: the robot base frame is the world. The cell file (``RobotCell``, JSON) holds the plan
 request's ``cell`` (docs/conventions.md), the drop pose, and the camera: a fixed camera's

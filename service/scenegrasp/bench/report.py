@@ -20,7 +20,7 @@ from scipy.stats import wilcoxon  # noqa: E402
 from scenegrasp.core import hand  # noqa: E402
 from scenegrasp.core.geometry import invert, transform_points  # noqa: E402
 from scenegrasp.sim.objects import object_names  # noqa: E402
-from scenegrasp_client.motion import MIN_QUALITY  # noqa: E402
+from scenegrasp_client.motion import MIN_QUALITY, FailedGrasps  # noqa: E402
 
 PAPER_SINGLE = {"FC-GQ-CNN (paper)": {90: 69.23, 45: 40.00, 30: 49.23, "mean": 46.85},
                 "STG (paper)": {90: 69.23, 45: 66.15, 30: 67.69, "mean": 67.13},
@@ -45,7 +45,8 @@ def summarise_clutter(trials: list[dict], n_objects: int) -> dict:
     """Per planner: clearance (removed / placed, mean over scenes); grasp success rate per attempt
     (every look and plan, one that found no grasp to try included), per executed grasp (VGN's
     GSR: attempts where a grasp was tried; None when none was), and per executed grasp rated
-    MIN_QUALITY or more (those the robot loop would execute; None when none was)."""
+    MIN_QUALITY or more (those the robot loop would execute; None when none was); repeats: executed
+    grasps like one that failed earlier in their round (motion.FailedGrasps), and how many held."""
     out = {}
     for planner in sorted({t["planner"] for t in trials}):
         mine = [t for t in trials if t["planner"] == planner]
@@ -58,7 +59,22 @@ def summarise_clutter(trials: list[dict], n_objects: int) -> dict:
                         "executed_success_rate": float(np.mean(executed)) if executed else None,
                         "rated_success_rate": float(np.mean(rated)) if rated else None, "rated_executed": len(rated),
                         "attempts": len(mine), "executed": len(executed), "scenes": len(scenes), "per_scene_clearance": cleared}
+        out[planner]["repeats"], out[planner]["repeats_held"] = _repeats(mine)
     return out
+
+
+def _repeats(trials: list[dict]) -> tuple[int, int]:
+    """Of one planner's clutter ``trials``: executed grasps like one that failed earlier in their round, and how many held."""
+    repeats = held = 0
+    for s in sorted({t["scene"] for t in trials}):
+        failed = FailedGrasps()
+        for t in sorted((t for t in trials if t["scene"] == s and t["grasp"] is not None), key=lambda t: t["attempt"]):
+            pose = np.array(t["grasp"]["matrix"])
+            if failed.like_one(pose):
+                repeats, held = repeats + 1, held + t["success"]
+            if not t["success"]:
+                failed.add(pose)
+    return repeats, held
 
 
 def _percent(rate: float | None) -> str:
@@ -170,6 +186,8 @@ def write_clutter(out: Path, trials: list[dict], meta: dict) -> dict:
         lines += ["| per executed grasp (%) | " + " | ".join(_percent(summary[p]["executed_success_rate"]) for p in planners) + " |",
                   f"| per executed grasp rated {MIN_QUALITY:g} or more (%, grasps) | "
                   + " | ".join(f"{_percent(summary[p]['rated_success_rate'])} ({summary[p]['rated_executed']})" for p in planners) + " |"]
+    lines += ["| executed grasps like one that failed earlier in the round (held) | "
+              + " | ".join(f"{summary[p]['repeats']} ({summary[p]['repeats_held']})" for p in planners) + " |"]
     lines += ["| median planning time (s) | " + " | ".join(f"{result['timing'][p]['planning_median_s']:.3f}" for p in planners) + " |"]
     scene_objects = meta.get("scene_objects") or [[Path(n).stem for n in object_names(meta["objects"])]] * meta["scenes"]
     lines += _not_cleared_lines(trials, scene_objects)
