@@ -56,7 +56,7 @@ class ExecutionResult:
     """held: the gripper held something after the lift; stage: where it stopped: "done",
     "pre-grasp" / "approach" / "lift" / "drop" (that move failed), "close" (nothing between the
     fingers), "slipped" (lifted, then nothing held), or "quality" (no grasp rated high enough);
-    grasp_index: which of the ranked grasps was executed (-1: none). After a failed lift or drop
+    grasp_index: which of the ranked grasps was executed, its index in the planner's list (-1: none). After a failed lift or drop
     the hand opens where it stands and goes home."""
 
     held: bool
@@ -65,9 +65,10 @@ class ExecutionResult:
 
 
 class FailedGrasps:
-    """The TCP poses (4, 4) of grasps that failed on this table, in the frame the grasps are told
-    in. A grasp is like a failed one when its TCP lies within SAME_GRASP_DISTANCE of it and its
-    approach and closing axes within SAME_GRASP_ANGLE of it. In the val clutter benchmark runs
+    """The TCP poses (4, 4) of grasps that failed on this table, in one frame for every look (the
+    robot loop: the robot base frame; the benchmark: the simulator's world frame). A grasp is
+    like a failed one when its TCP lies within SAME_GRASP_DISTANCE of it and its approach and
+    closing axes within SAME_GRASP_ANGLE of it. In the val clutter benchmark runs
     (docs/bench/clutter_val and clutter_val_210), 38 of STG's and SAG's 176 grasps that came
     right after a failed one were like it, and 9 of those held (24 %); the others held in 58 %."""
 

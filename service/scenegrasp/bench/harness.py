@@ -22,7 +22,9 @@ was planned. For a grasp that closed on nothing, that is the object it missed.
 
 With ``remember_failures``, a clutter round keeps the robot loop's memory of failed grasps
 (scenegrasp_client.motion.FailedGrasps): the best grasp unlike every grasp that failed earlier in
-the round is executed, and one like them only when no other is left. The paper's and VGN's
+the round is executed, and one like them only when no other is left. As in the robot loop, a
+grasp whose trial ended before the hand moved in (NEVER_REACHED: the robot loop skips such a
+pre-grasp) is not remembered. The paper's and VGN's
 protocols have no such memory, so it is off by default.
 """
 
@@ -54,6 +56,7 @@ EMPTIED_BY = {"table": "no points above the table in the workspace", "segment": 
               "reach": "every grasp out of reach"}  # a pipeline answer's empty_stage -> why no grasp was proposed
 SEES_NO_OBJECT = ("table", "segment")  # empty stages where the planner found no object: the robot loop's "clear"
 SCENE_SIZE = {"box": 6, "pile": 5, "packed": 5}  # objects per clutter scene (the paper's box; VGN's pile and packed)
+NEVER_REACHED = ("wider than the gripper", "collision at pre-grasp")  # trial ends before the hand moves in: not a failed grasp to remember
 
 
 @dataclass
@@ -114,14 +117,15 @@ def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool, 
              min_quality: float = 0.0, failed: FailedGrasps | None = None) -> tuple[Grasp | None, object, float, float, str, str]:
     """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best
     grasp rated ``min_quality`` or more in the simulator, those like one in ``failed`` (world
-    frame) last; a grasp that fails joins ``failed``. (grasp, trial result, planning s, trial
+    frame) last; a grasp that fails once the hand moved in (not NEVER_REACHED) joins ``failed``. (grasp, trial result, planning s, trial
     wall s, why no grasp was tried: "" when one was, the object it was aimed at)."""
     w, cell = change
     told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not is_identity(w) else frame
     t0 = time.perf_counter()
     proposed = planner.plan(told)
-    grasps = [replace(g, pose=invert(w) @ g.pose) if told is not frame else g for g in proposed if g.quality >= min_quality]
     planning = time.perf_counter() - t0
+    to_world = invert(w)
+    grasps = [replace(g, pose=to_world @ g.pose) if told is not frame else g for g in proposed if g.quality >= min_quality]
     if not grasps:
         stage = getattr(planner, "empty_stage", "")  # pipeline planners say which stage left no grasp
         why = f"no grasp rated {min_quality:g} or more" if proposed else "no grasp proposed" + (f" ({EMPTIED_BY[stage]})" if stage else "")
@@ -130,7 +134,7 @@ def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool, 
     target = aimed_at(world, best.pose)
     t1 = time.perf_counter()
     result = run_trial(world, best.pose, best.width, rotate=rotate, remove_on_success=remove)
-    if failed is not None and not result.success:
+    if failed is not None and not result.success and result.reason not in NEVER_REACHED:
         failed.add(best.pose)
     return best, result, planning, time.perf_counter() - t1, "", target
 
