@@ -331,3 +331,29 @@ def test_policy_of_a_network_trained_clear_of_the_table_rules_out_grasps_into_it
     result = pipeline.plan(brick_30, "baseline", max_grasps=20, seed=0)
     assert result.grasps and _clear_in_cell(brick_30, result.grasps).all()
     assert result.diagnostics["dropped_collision_count"] == 0
+
+
+def test_the_stg_sag_planner_asks_sag_only_when_stg_has_no_grasp_worth_trying():
+    """stg-sag answers as STG where STG has a grasp rated MIN_QUALITY or more (the foam brick),
+    and where it has none (the pudding box lying flat, wider than the stroke from above) with
+    SAG's answer on the same frame when SAG rates its best grasp higher."""
+    from scenegrasp.bench.planners import make_planner
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import capture, single_object_scene
+    from scenegrasp_client.motion import MIN_QUALITY
+
+    def best(grasps):
+        return max((g.quality for g in grasps), default=0.0)
+
+    stg, sag, both = make_planner("stg", []), make_planner("sag", []), make_planner("stg-sag", [])
+    for name, stg_has_one in (("ycb:061_foam_brick", True), ("ycb:008_pudding_box", False)):
+        world = single_object_scene(load_objects(name)[0], 0)
+        with DepthRenderer(world) as renderer:
+            frame = capture(world, renderer, real_camera_pose(45), KINECT, np.random.default_rng(0))
+        from_stg, from_sag = stg.plan(frame), sag.plan(frame)
+        assert (best(from_stg) >= MIN_QUALITY) == stg_has_one, (name, best(from_stg))
+        expected = from_stg if stg_has_one or best(from_sag) <= best(from_stg) else from_sag
+        assert [g.pose.tolist() for g in both.plan(frame)] == [g.pose.tolist() for g in expected]
+    assert both.method == "stg"

@@ -14,7 +14,8 @@
   optical axis (with ``baseline_table_check``, those whose hand would enter the table are
   dropped). ``stg``, ``sag`` (grasp network ``all``) and ``sag-top``: the scene-completion
   pipeline (pipeline.py), which ranks with the same centre-of-mass term on the completed
-  meshes. All three keep only grasps the Panda can reach.
+  meshes. All three keep only grasps the Panda can reach. ``stg-sag``: STG, with SAG asked on
+  the same frame when STG has no grasp worth trying (FallbackPlanner; docs/bench/fallback).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass
 from scenegrasp.core.perception import locate, segment
 from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel, load_by_name
+from scenegrasp_client.motion import MIN_QUALITY
 
 
 class Planner(Protocol):
@@ -113,6 +115,29 @@ class PipelinePlanner:
         return result.grasps
 
 
+class FallbackPlanner(PipelinePlanner):
+    """``stg-sag``: STG, and SAG on the same frame when none of STG's grasps is rated MIN_QUALITY
+    or more and STG found an object; SAG's answer is taken when its best rating is higher. One
+    pipeline serves both methods. Measured, not adopted (docs/bench/fallback)."""
+
+    def __init__(self, seed: int = 0, **pipeline_options):
+        super().__init__("stg-sag", "stg", "all", seed, **pipeline_options)
+
+    def plan(self, frame: Frame) -> list[Grasp]:
+        first, stage = super().plan(frame), self.empty_stage
+        if max((g.quality for g in first), default=0.0) >= MIN_QUALITY or stage in ("table", "segment"):
+            return first
+        self.method = "sag"
+        try:
+            second = super().plan(frame)
+        finally:
+            self.method = "stg"
+        if max((g.quality for g in second), default=0.0) > max((g.quality for g in first), default=0.0):
+            return second
+        self.empty_stage = stage
+        return first
+
+
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options) -> Planner:
     """The benchmark planner ``name``; ``pipeline_options`` go to the pipeline's planners
     (GraspPipeline: precision, mc_samples, sample_order, baseline_table_check)."""
@@ -124,6 +149,8 @@ def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipelin
         return PipelinePlanner(name, "baseline", seed=seed, **pipeline_options)
     if name == "stg":
         return PipelinePlanner(name, "stg", seed=seed, **pipeline_options)
+    if name == "stg-sag":
+        return FallbackPlanner(seed=seed, **pipeline_options)
     if name in ("sag", "sag-top"):
         return PipelinePlanner(name, "sag", "all" if name == "sag" else "top", seed=seed, **pipeline_options)
-    raise ValueError(f"unknown planner {name!r}: use oracle, naive, fcgqcnn, stg, sag (grasp network 'all') or sag-top")
+    raise ValueError(f"unknown planner {name!r}: use oracle, naive, fcgqcnn, stg, sag (grasp network 'all'), sag-top or stg-sag")
