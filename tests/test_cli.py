@@ -132,7 +132,8 @@ def test_clutter_summary_counts_success_per_grasp_rated_as_the_robot_loop_execut
 
     def trial(attempt, quality, success, x=0.0):
         grasp = None if quality is None else {"quality": quality, "matrix": make_pose(np.eye(3), [x, 0.0, 0.05]).tolist()}
-        return {"planner": "stg", "scene": 0, "attempt": attempt, "object": "a" if success else "", "success": success, "grasp": grasp}
+        return {"planner": "stg", "scene": 0, "attempt": attempt, "object": "a" if success else "", "success": success,
+                "reason": "held" if success else "nothing between the fingers after closing", "grasp": grasp}
 
     trials = [trial(0, MIN_QUALITY - 0.2, False), trial(1, MIN_QUALITY + 0.1, True, x=0.2), trial(2, MIN_QUALITY, False, x=0.01),
               trial(3, None, False)]
