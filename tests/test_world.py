@@ -142,7 +142,8 @@ def _turned_about_approach(pose: np.ndarray, degrees: float, shift_m: float = 0.
 def test_the_robot_loop_tries_a_grasp_like_one_that_failed_after_the_others(box):
     """A grasp that closes on nothing joins FailedGrasps. The same grasp planned again, 1 cm off
     and turned half round about its approach (the jaws are symmetric), then goes after the next
-    ranked grasp, which lifts the box; a grasp 6 cm off or turned a quarter round is another one."""
+    ranked grasp, which lifts the box; a grasp 6 cm off or turned a quarter round is another one.
+    Each execution says why the grasps ranked before the executed one were passed over."""
     from types import SimpleNamespace
 
     from scenegrasp.sim.adapter import SimAdapter
@@ -162,6 +163,10 @@ def test_the_robot_loop_tries_a_grasp_like_one_that_failed_after_the_others(box)
     assert failed.order([again, good]) == [1, 0]
     second = execute_first_feasible(SimAdapter(world), [again, good], min_quality=0.0, failed=failed)
     assert (second.held, second.stage, second.grasp_index) == (True, "done", 1) and len(failed.poses) == 1
+    assert first.passed_over == {} and second.passed_over == {0: "like a failed grasp"}
+    rated_low = SimpleNamespace(pose=down, width=0.08, quality=0.3)
+    third = execute_first_feasible(SimAdapter(single_object_scene(box, 0)), [rated_low, good])
+    assert (third.grasp_index, third.passed_over) == (1, {0: "quality"})
     assert not failed.like_one(_turned_about_approach(beside, 90.0)) and not failed.like_one(_turned_about_approach(beside, 0.0, 0.06))
 
 

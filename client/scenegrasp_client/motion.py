@@ -25,7 +25,7 @@ FR3 or Panda through franky), and the floating hand of the simulated world in th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
 import numpy as np
@@ -56,12 +56,16 @@ class ExecutionResult:
     """held: the gripper held something after the lift; stage: where it stopped: "done",
     "pre-grasp" / "approach" / "lift" / "drop" (that move failed), "close" (nothing between the
     fingers), "slipped" (lifted, then nothing held), or "quality" (no grasp rated high enough);
-    grasp_index: which of the ranked grasps was executed, its index in the planner's list (-1: none). After a failed lift or drop
+    grasp_index: which of the ranked grasps was executed, its index in the planner's list (-1: none);
+    passed_over: why each grasp ranked before it was not executed ("quality": rated below the
+    minimum, "pre-grasp": its pre-grasp pose could not be reached, "like a failed grasp": put last
+    by FailedGrasps). After a failed lift or drop
     the hand opens where it stands and goes home."""
 
     held: bool
     stage: str
     grasp_index: int = 0
+    passed_over: dict[int, str] = field(default_factory=dict)
 
 
 class FailedGrasps:
@@ -158,16 +162,19 @@ def execute_first_feasible(adapter: MotionAdapter, grasps: Sequence, standoff: f
     ``failed`` last; skip those rated below ``min_quality`` (0 tries every one) and those whose
     pre-grasp pose cannot be reached. The executed grasp joins ``failed`` when it fails at one of
     FAILED_STAGES."""
-    tried = False
+    tried, passed = False, {}
     for k in failed.order(grasps) if failed is not None else range(len(grasps)):
         grasp = grasps[k]
         if grasp.quality < min_quality:
+            passed[k] = "quality"
             continue
         tried = True
         result = execute_grasp(adapter, grasp, standoff, lift, drop_pose)
         if result.stage != "pre-grasp":
             result.grasp_index = k
+            result.passed_over = {j: passed.get(j, "like a failed grasp") for j in range(k)}
             if failed is not None and result.stage in FAILED_STAGES:
                 failed.add(grasp.pose)
             return result
+        passed[k] = "pre-grasp"
     return ExecutionResult(False, "pre-grasp" if tried else "quality", -1)

@@ -81,8 +81,9 @@ class Attempt:
     """One look-plan-pick cycle. stage: the execution's stage (motion.ExecutionResult: "done",
     "close", "slipped", ...), "no grasp" (the planner answered none) or "clear" (it found no
     object); seconds per stage: capture (including the move to the view pose), plan, motion (when
-    a grasp was tried); grasp: the one executed; closed_width_m and arm_error (why moves failed):
-    from adapters that keep them (FrankyArm)."""
+    a grasp was tried); grasp: the one executed, with why each grasp ranked before it was not
+    (passed_over: rank -> motion.ExecutionResult's reason); closed_width_m and arm_error (why moves
+    failed): from adapters that keep them (FrankyArm)."""
 
     index: int
     stage: str
@@ -135,7 +136,8 @@ def clear_table(arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCel
             if result.grasp_index >= 0:
                 chosen = answer.grasps[result.grasp_index]
                 attempt.grasp = {"pose": pose_json(chosen.pose), "width_m": chosen.width, "quality": chosen.quality,
-                                 "object_id": chosen.object_id, "view": chosen.view, "rank": result.grasp_index}
+                                 "object_id": chosen.object_id, "view": chosen.view, "rank": result.grasp_index,
+                                 "passed_over": {str(j): why for j, why in result.passed_over.items()}}
             done.append(attempt)
         if on_attempt:
             on_attempt(done[-1])
