@@ -56,11 +56,11 @@ class ExecutionResult:
     """held: the gripper held something after the lift; stage: where it stopped: "done",
     "pre-grasp" / "approach" / "lift" / "drop" (that move failed), "close" (nothing between the
     fingers), "slipped" (lifted, then nothing held), or "quality" (no grasp rated high enough);
-    grasp_index: which of the ranked grasps was executed, its index in the planner's list (-1: none);
-    passed_over: why each grasp ranked before it was not executed ("quality": rated below the
-    minimum, "pre-grasp": its pre-grasp pose could not be reached, "like a failed grasp": put last
-    by FailedGrasps). After a failed lift or drop
-    the hand opens where it stands and goes home."""
+    grasp_index: which of the ranked grasps was executed, its index in the planner's list (-1:
+    none); passed_over: why each grasp ranked before it was not executed ("quality": rated below
+    the minimum, "pre-grasp": its pre-grasp pose could not be reached, "like a failed grasp": put
+    last by FailedGrasps). After a failed lift or drop the hand opens where it stands and goes
+    home."""
 
     held: bool
     stage: str
