@@ -24,8 +24,8 @@ With ``remember_failures``, a clutter round keeps the robot loop's memory of fai
 (scenegrasp_client.motion.FailedGrasps): the best grasp unlike every grasp that failed earlier in
 the round is executed, and one like them only when no other is left. As in the robot loop, a
 grasp whose trial ended before the hand moved in (NEVER_REACHED: the robot loop skips such a
-pre-grasp) is not remembered. The paper's and VGN's
-protocols have no such memory, so it is off by default.
+pre-grasp) is not remembered. The paper's and VGN's protocols have no such memory, so it is off
+by default.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from scenegrasp.bench.planners import Planner
+from scenegrasp.bench.planners import SEES_NO_OBJECT, Planner
 from scenegrasp.core.cell import Cell
 from scenegrasp.core.geometry import invert, is_identity, make_pose, transform_points
 from scenegrasp.core.grasping.grasp import Grasp
@@ -54,9 +54,13 @@ CLUTTER_BUDGET, VGN_MAX_FAILURES = 12, 2
 EMPTIED_BY = {"table": "no points above the table in the workspace", "segment": "no object segmented",
               "complete": "no object completed", "grasp": "no grasp candidate", "collision": "every grasp collides",
               "reach": "every grasp out of reach"}  # a pipeline answer's empty_stage -> why no grasp was proposed
-SEES_NO_OBJECT = ("table", "segment")  # empty stages where the planner found no object: the robot loop's "clear"
 SCENE_SIZE = {"box": 6, "pile": 5, "packed": 5}  # objects per clutter scene (the paper's box; VGN's pile and packed)
 NEVER_REACHED = ("wider than the gripper", "collision at pre-grasp")  # trial ends before the hand moves in: not a failed grasp to remember
+
+
+def failed_grasp(success: bool, reason: str) -> bool:
+    """Whether a trial's grasp joins a round's FailedGrasps: it failed after the hand moved in."""
+    return not success and reason not in NEVER_REACHED
 
 
 @dataclass
@@ -117,8 +121,8 @@ def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool, 
              min_quality: float = 0.0, failed: FailedGrasps | None = None) -> tuple[Grasp | None, object, float, float, str, str]:
     """Plan on ``frame`` told in the world frame of ``change`` (world_change), execute the best
     grasp rated ``min_quality`` or more in the simulator, those like one in ``failed`` (world
-    frame) last; a grasp that fails once the hand moved in (not NEVER_REACHED) joins ``failed``. (grasp, trial result, planning s, trial
-    wall s, why no grasp was tried: "" when one was, the object it was aimed at)."""
+    frame) last; a failed_grasp joins ``failed``. (grasp, trial result, planning s, trial wall s,
+    why no grasp was tried: "" when one was, the object it was aimed at)."""
     w, cell = change
     told = replace(frame, camera_pose=w @ frame.camera_pose, cell=cell) if not is_identity(w) else frame
     t0 = time.perf_counter()
@@ -134,7 +138,7 @@ def _execute(world: World, planner: Planner, frame, rotate: bool, remove: bool, 
     target = aimed_at(world, best.pose)
     t1 = time.perf_counter()
     result = run_trial(world, best.pose, best.width, rotate=rotate, remove_on_success=remove)
-    if failed is not None and not result.success and result.reason not in NEVER_REACHED:
+    if failed is not None and failed_grasp(result.success, result.reason):
         failed.add(best.pose)
     return best, result, planning, time.perf_counter() - t1, "", target
 

@@ -34,6 +34,8 @@ from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel, load_by_name
 from scenegrasp_client.motion import MIN_QUALITY
 
+SEES_NO_OBJECT = ("table", "segment")  # empty stages where the planner found no object: the robot loop's "clear"
+
 
 class Planner(Protocol):
     name: str
@@ -125,14 +127,15 @@ class FallbackPlanner(PipelinePlanner):
 
     def plan(self, frame: Frame) -> list[Grasp]:
         first, stage = super().plan(frame), self.empty_stage
-        if max((g.quality for g in first), default=0.0) >= MIN_QUALITY or stage in ("table", "segment"):
+        best_first = max((g.quality for g in first), default=0.0)
+        if best_first >= MIN_QUALITY or stage in SEES_NO_OBJECT:
             return first
         self.method = "sag"
         try:
             second = super().plan(frame)
         finally:
             self.method = "stg"
-        if max((g.quality for g in second), default=0.0) > max((g.quality for g in first), default=0.0):
+        if max((g.quality for g in second), default=0.0) > best_first:
             return second
         self.empty_stage = stage
         return first

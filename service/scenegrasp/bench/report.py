@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import wilcoxon  # noqa: E402
 
-from scenegrasp.bench.harness import NEVER_REACHED  # noqa: E402
+from scenegrasp.bench.harness import failed_grasp  # noqa: E402
 from scenegrasp.core import hand  # noqa: E402
 from scenegrasp.core.geometry import invert, transform_points  # noqa: E402
 from scenegrasp.sim.objects import object_names  # noqa: E402
@@ -73,7 +73,7 @@ def _repeats(trials: list[dict]) -> tuple[int, int]:
             pose = np.array(t["grasp"]["matrix"])
             if failed.like_one(pose):
                 repeats, held = repeats + 1, held + t["success"]
-            if not t["success"] and t["reason"] not in NEVER_REACHED:
+            if failed_grasp(t["success"], t["reason"]):
                 failed.add(pose)
     return repeats, held
 
