@@ -72,6 +72,23 @@ def test_bench_single_writes_results_report_and_pngs(tmp_path):
     assert np.isfinite(result["timing"]["oracle"]["planning_median_s"])
 
 
+def test_bench_keeps_other_planners_only_when_their_options_match(tmp_path, capsys):
+    base = ["bench", "single", "--objects", "ycb:061_foam_brick", "--angles", "90", "--orientations", "1", "--out", str(tmp_path)]
+    assert main([*base, "--planner", "naive"]) == 0
+    capsys.readouterr()
+    # the naive trials were made with seed 0: a seed-1 oracle run beside them is refused before any trial runs
+    assert main([*base, "--planner", "oracle", "--seed", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "naive" in err and "seed 0 there, 1 here" in err
+    assert {t["planner"] for t in json.loads((tmp_path / "results.json").read_text())["trials"]} == {"naive"}
+    assert main([*base, "--planner", "oracle"]) == 0  # same options: merged
+    result = json.loads((tmp_path / "results.json").read_text())
+    assert {t["planner"] for t in result["trials"]} == {"naive", "oracle"} and result["meta"]["seed"] == 0
+    assert main([*base, "--planner", "naive,oracle", "--seed", "1"]) == 0  # every planner rerun: nothing kept to clash
+    result = json.loads((tmp_path / "results.json").read_text())
+    assert len(result["trials"]) == 2 and result["meta"]["seed"] == 1
+
+
 def test_clutter_report_counts_the_scenes_each_object_was_left_in():
     from scenegrasp.bench.report import _not_cleared_lines
 

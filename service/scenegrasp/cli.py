@@ -15,8 +15,6 @@ from scenegrasp_client.robot_loop import CAMERA_MODES
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-SINGLE_ANGLES = [30.0, 45.0, 90.0]  # deg, the paper's single-object camera angles
-CLUTTER_ANGLE = 45.0  # deg, the paper's clutter camera
 
 
 def _floats(text: str) -> list[float]:
@@ -117,18 +115,30 @@ def cmd_bench(args) -> int:
     from scenegrasp.bench import harness, report
     from scenegrasp.bench.planners import make_planner
     from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import PAPER_CLUTTER_ANGLE_DEG, PAPER_SINGLE_ANGLES_DEG
 
     if args.angles is None:
-        args.angles = SINGLE_ANGLES if args.protocol == "single" else [CLUTTER_ANGLE]
+        args.angles = list(PAPER_SINGLE_ANGLES_DEG) if args.protocol == "single" else [PAPER_CLUTTER_ANGLE_DEG]
     if args.protocol == "clutter" and len(args.angles) != 1:
-        raise ValueError(f"bench clutter takes one camera angle (--angles {CLUTTER_ANGLE:g}), got {args.angles}")
+        raise ValueError(f"bench clutter takes one camera angle (--angles {PAPER_CLUTTER_ANGLE_DEG:g}), got {args.angles}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     objects = load_objects(args.objects)
     if not objects:
         raise ValueError(f"object spec {args.objects!r} has no usable object")
     kind = args.protocol
-    all_trials = report.previous_trials(out / "results.json", kind)  # other planners' trials stay beside the new ones
+    from scenegrasp.core.precision import resolve_precision
+
+    planners = args.planner.split(",")
+    meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
+            "world_frame": args.world_frame, "camera": args.camera,
+            "precision": resolve_precision(args.precision, "cpu"), "mc_samples": args.mc_samples,
+            "sample_order": args.sample_order, "baseline_table_check": args.baseline_table_check}  # the format the planners ran in
+    if kind == "clutter":
+        sets = harness.clutter_sets(objects, args.scenes, args.seed, args.mode)
+        meta.update(mode=args.mode, remember_failures=args.remember_failures, scenes=args.scenes, n_objects=len(sets[0]),
+                    scene_objects=[[o.name for o in os] for os in sets])
+    all_trials = report.previous_trials(out / "results.json", kind, meta, planners)  # other planners' trials stay beside the new ones
     drawn: set[tuple[str, str]] = set()
 
     def on_view(trial, frame, grasp):
@@ -141,9 +151,7 @@ def cmd_bench(args) -> int:
             report.draw_view(out / name, frame, grasp, f"{trial.planner} {trial.object} {trial.angle:g} deg yaw "
                              f"{trial.orientation:g}: {'success' if trial.success else trial.reason}")
 
-    from scenegrasp.core.precision import resolve_precision
-
-    for name in args.planner.split(","):
+    for name in planners:
         planner = make_planner(name, objects, args.seed, precision=args.precision, mc_samples=args.mc_samples,
                                sample_order=args.sample_order, baseline_table_check=args.baseline_table_check)
         if kind == "single":
@@ -152,17 +160,7 @@ def cmd_bench(args) -> int:
             trials = harness.run_clutter(planner, objects, args.scenes, args.seed, args.mode, args.angles[0], on_view,
                                          args.world_frame, args.camera, args.remember_failures)
         all_trials = [t for t in all_trials if t["planner"] != name] + harness.trials_to_dicts(trials)
-    meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
-            "world_frame": args.world_frame, "camera": args.camera,
-            "precision": resolve_precision(args.precision, "cpu"), "mc_samples": args.mc_samples,
-            "sample_order": args.sample_order, "baseline_table_check": args.baseline_table_check}  # the format the planners ran in
-    if kind == "single":
-        result = report.write_single(out, all_trials, meta)
-    else:
-        sets = harness.clutter_sets(objects, args.scenes, args.seed, args.mode)
-        meta.update(mode=args.mode, remember_failures=args.remember_failures, scenes=args.scenes, n_objects=len(sets[0]),
-                    scene_objects=[[o.name for o in os] for os in sets])
-        result = report.write_clutter(out, all_trials, meta)
+    result = (report.write_single if kind == "single" else report.write_clutter)(out, all_trials, meta)
     print(json.dumps(result["summary"], indent=1))
     print(f"wrote {out}/results.json, report.md and PNGs")
     return 0

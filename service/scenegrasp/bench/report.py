@@ -112,13 +112,24 @@ def wilcoxon_tests(paired: dict[str, dict[str, float]]) -> list[dict]:
     return tests
 
 
-def previous_trials(path: Path, kind: str) -> list[dict]:
-    """Trials already in the results file ``path`` if it holds the same kind of benchmark, else none."""
-    if path.exists():
-        old = json.loads(path.read_text())
-        if old.get("kind") == kind:
-            return old["trials"]
-    return []
+def previous_trials(path: Path, kind: str, meta: dict, planners: list[str]) -> list[dict]:
+    """The trials of planners other than ``planners`` already in the results file ``path``, to be
+    written beside the new ones; none if the file holds another kind of benchmark. Raises
+    ValueError naming the options when such trials were made with another ``meta`` than this
+    run's: one results file describes one set of options."""
+    if not path.exists():
+        return []
+    old = json.loads(path.read_text())
+    if old.get("kind") != kind:
+        return []
+    kept = [t for t in old["trials"] if t["planner"] not in planners]
+    old_meta, meta = old.get("meta", {}), json.loads(json.dumps(meta))  # compared as the file stores them
+    differing = sorted(k for k in meta.keys() | old_meta.keys() if old_meta.get(k) != meta.get(k))
+    if kept and differing:
+        raise ValueError(f"{path} holds trials of {', '.join(sorted({t['planner'] for t in kept}))} made with other options "
+                         f"({', '.join(f'{k} {old_meta.get(k)!r} there, {meta.get(k)!r} here' for k in differing)}): "
+                         "write to another --out, or rerun those planners in the same command")
+    return kept
 
 
 def write_single(out: Path, trials: list[dict], meta: dict) -> dict:

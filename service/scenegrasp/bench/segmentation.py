@@ -5,7 +5,7 @@ each seen by the real camera (Kinect model) at 45 and 90 deg. Per visible object
 MIN_REGION_POINTS points): *correct* when one region holds at least COVERAGE of its points and
 is at least PURITY that object; *merged* when the region holding most of its points is less than
 MERGED_PURITY that object (it was fused with a neighbour). Single objects: SINGLES objects of the
-SPEC alone on the table, each seen at SINGLE_ANGLES; *whole* when perception returns exactly one
+SPEC alone on the table, each seen at PAPER_SINGLE_ANGLES_DEG; *whole* when perception returns exactly one
 region (a fragment cut off a single object is planned for as an object of its own). Euclidean
 clustering (open3d DBSCAN, the previous segmentation) is measured beside it on the same frames.
 """
@@ -24,11 +24,11 @@ from scenegrasp.core.camera import KINECT
 from scenegrasp.core.perception import MIN_REGION_POINTS, _merge_nested, object_points, segment
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
 from scenegrasp.sim.objects import load_any, object_names
-from scenegrasp.sim.scenes import capture, clutter_scene, single_object_scene
+from scenegrasp.sim.scenes import PAPER_SINGLE_ANGLES_DEG, capture, clutter_scene, single_object_scene
 
 PURITY, COVERAGE, MERGED_PURITY = 0.9, 0.7, 0.7
 ANGLES = (45.0, 90.0)
-SINGLES, SINGLE_ANGLES = 60, (30.0, 45.0, 90.0)
+SINGLES = 60
 DBSCAN_EPS, DBSCAN_MIN_POINTS = 0.012, 30  # m, points: the Euclidean clustering compared against
 
 
@@ -84,7 +84,7 @@ def run(spec: str, scenes: int, out: Path, seed: int = 0) -> dict:
             continue
         world = single_object_scene(obj, 72.0 * k)
         with DepthRenderer(world) as renderer:
-            for angle in SINGLE_ANGLES:
+            for angle in PAPER_SINGLE_ANGLES_DEG:
                 frame = capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng([seed, k, int(angle)]))
                 points, _ = object_points(frame, frame.cell)
                 for method_name, method in methods.items():

@@ -17,6 +17,8 @@ from scenegrasp.sim.sensor import d435_depth, kinect_depth
 from scenegrasp.sim.world import BOX_HALF, World, resting_height, stable_orientation
 
 PAPER_YAWS_DEG = (0, 72, 144, 216, 288)
+PAPER_SINGLE_ANGLES_DEG = (30.0, 45.0, 90.0)  # the paper's single-object camera elevations
+PAPER_CLUTTER_ANGLE_DEG = 45.0  # the paper's clutter camera elevation
 SENSORS = {"kinect": kinect_depth, "d435": d435_depth}  # a depth camera's model by name (sim/sensor.py)
 CAMERAS = {"kinect": (KINECT, "kinect"), "d435": (D435, "d435"), "d435-hd": (D435_HD, "d435")}  # --camera: (intrinsics, sensor)
 WORKSPACE_HALF = 0.15  # m, the 30 cm workspace square around the origin
