@@ -197,3 +197,42 @@ def test_a_clutter_round_that_remembers_failures_does_not_repeat_a_grasp_that_cl
     assert len(forgetful) == CLUTTER_BUDGET and not any(t.success for t in forgetful)
     summary = summarise_clutter(trials_to_dicts(forgetful), n_objects=1)[MissFirst.name]
     assert (summary["repeats"], summary["repeats_held"]) == (CLUTTER_BUDGET - 1, 0)
+
+
+def test_clear_table_remembers_a_failed_grasp_across_looks(box):
+    """The robot loop over several looks: the planner ranks a grasp beside the box first at every
+    look (re-planned 1 cm off and turned half round). The first attempt closes on nothing; the next
+    look's attempt passes over it as like a failed grasp and lifts the box with the second-ranked
+    grasp, drops it off the table, and the third look finds the table clear."""
+    from scenegrasp.sim.adapter import SimAdapter
+    from scenegrasp_client.cameras import DepthImage
+    from scenegrasp_client.planner import PlanAnswer, PlannedGrasp
+    from scenegrasp_client.robot_loop import RobotCell, clear_table
+
+    world = single_object_scene(box, 0)
+    down = make_pose(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]), world.object_pose(0)[:3, 3] + [0, 0, 0.01])
+    beside = down.copy()
+    beside[0, 3] += 0.15  # on the bare table
+    drop = down.copy()
+    drop[:3, 3] += [0.0, 0.7, 0.3]  # past the table's edge (0.5 m from its centre)
+
+    class BoxPlanner:
+        """Answers each look from the world: the box while it is on the table, with the grasp
+        beside it ranked first."""
+
+        def plan(self, depth, K, camera_pose, method, max_grasps, seed, cell):
+            if world.object_pose(0)[2, 3] < 0:
+                return PlanAnswer([], [])
+            miss = _turned_about_approach(beside, 180.0 * seed, 0.01 * seed)
+            return PlanAnswer([PlannedGrasp(miss, 0.08, 0.95, 0, "top", 0.95), PlannedGrasp(down, 0.08, 0.9, 0, "top", 0.9)],
+                              [{"id": 0}])
+
+    class NoCamera:  # the planner above reads the world, not the image
+        def capture(self):
+            return DepthImage(np.zeros((4, 4), np.float32), np.eye(3))
+
+    cell = RobotCell({}, drop, "fixed", camera_pose=np.eye(4))
+    attempts = clear_table(SimAdapter(world), NoCamera(), BoxPlanner(), cell, attempts=4)
+    assert [(a.stage, a.held) for a in attempts] == [("close", False), ("done", True), ("clear", False)]
+    assert attempts[0].grasp["rank"] == 0 and attempts[0].grasp["passed_over"] == {}
+    assert attempts[1].grasp["rank"] == 1 and attempts[1].grasp["passed_over"] == {"0": "like a failed grasp"}
