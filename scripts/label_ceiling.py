@@ -1,7 +1,7 @@
 """How well can any network score against the grasp network's labels? (issue 17, item 3)
 
 The label of a training or test grasp is the robust analytic quality, a Monte-Carlo estimate
-over gqcnn_data.QUALITY_SAMPLES pose and friction perturbations, thresholded at POSITIVE_QUALITY.
+over analytic.LABEL_SAMPLES pose and friction perturbations, thresholded at analytic.POSITIVE_QUALITY.
 Near the threshold that estimate is a coin flip, so even a network that knew every grasp's true
 quality would disagree with some labels. This script labels objects exactly as `scenegrasp eval
 gqcnn` does (the same views, candidates and balance for the same ``--seed``, without
@@ -9,7 +9,7 @@ gqcnn` does (the same views, candidates and balance for the same ``--seed``, wit
 kept grasp again with ``--samples`` perturbations from an independent generator (the reference
 quality, close to the true one), and prints balanced accuracies:
 
-- ceiling: the reference label (reference quality >= POSITIVE_QUALITY) against the label. A
+- ceiling: the reference label (reference quality >= analytic.POSITIVE_QUALITY) against the label. A
   network that predicted the true quality exactly would score about this; one that sees only a
   noisy depth crop scores less.
 - network: the network's score (>= 0.5) against the label (what `eval gqcnn` reports) and
@@ -38,7 +38,7 @@ from tqdm import tqdm
 
 from scenegrasp.core.grasping import analytic, fcgqcnn
 from scenegrasp.sim.objects import object_names
-from scenegrasp.training.gqcnn_data import POSITIVE_QUALITY, QUALITY_SAMPLES, DatagenConfig, labelled_views
+from scenegrasp.training.gqcnn_data import DatagenConfig, labelled_views
 from scenegrasp.training.gqcnn_train import predict
 
 
@@ -83,12 +83,12 @@ def main() -> None:
                 reference.append(ref)
                 score.append(predict(model, view["crops"][keep], view["bins"][keep]))
     label, reference, score, kind = (np.concatenate(a) for a in (label, reference, score, kind))
-    ref_label = reference >= POSITIVE_QUALITY
-    near = np.abs(reference - POSITIVE_QUALITY) < 0.15
+    ref_label = reference >= analytic.POSITIVE_QUALITY
+    near = np.abs(reference - analytic.POSITIVE_QUALITY) < 0.15
     result = {
         "objects": args.objects, "first_split": args.first_split, "subset": args.subset, "model": str(args.model),
         "views": views, "views_per_object": args.views_per_object,
-        "seed": args.seed, "label_samples": QUALITY_SAMPLES, "reference_samples": args.samples,
+        "seed": args.seed, "label_samples": analytic.LABEL_SAMPLES, "reference_samples": args.samples,
         "grasps": int(len(label)), "positives": int(label.sum()),
         "label_flips": float(np.mean(label != ref_label)),
         "near_threshold": float(np.mean(near)),

@@ -92,7 +92,7 @@ def test_labels_centred_antipodal_positive_colliding_negative():
     miss = image_grasp_poses(u[1:], v[1:], x_angle[1:], d_top[1:] + 0.02, intr, cam)
     rng = np.random.default_rng(0)
     assert analytic.collision_free(scene, good)[0]
-    assert analytic.robust_quality(scene, good, rng, 32)[0] >= gqcnn_data.POSITIVE_QUALITY
+    assert analytic.robust_quality(scene, good, rng, 32)[0] >= analytic.POSITIVE_QUALITY
     assert not analytic.collision_free(scene, deep)[0]
     assert analytic.collision_free(scene, miss)[0] and analytic.robust_quality(scene, miss, rng, 32)[0] == 0.0
 
@@ -108,7 +108,7 @@ def test_shard_format_and_determinism():
     assert n > 0
     assert shard["crops"].shape == (n, CROP, CROP) and shard["crops"].dtype == np.float16
     assert shard["bins"].dtype == np.uint8 and shard["bins"].max() < N_ANGLES
-    assert shard["positive"].dtype == bool and np.all(shard["positive"] == (shard["quality"] >= gqcnn_data.POSITIVE_QUALITY))
+    assert shard["positive"].dtype == bool and np.all(shard["positive"] == (shard["quality"] >= analytic.POSITIVE_QUALITY))
     assert set(np.unique(shard["object"])) <= {0, 1}
     assert shard["clear_of_table"].dtype == bool and not shard["positive"][~shard["clear_of_table"]].any()
     assert list(shard["names"]) == ["primitive_0001", "primitive_0002"]

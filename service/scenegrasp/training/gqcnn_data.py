@@ -13,7 +13,7 @@ angles and depths (the likely negatives). Every candidate is snapped to the netw
 (angle to its bin's centre, centre to a crop centre) and then labelled on the snapped pose by
 the analytic robust quality (python-fcl hand collision with object and table, jaw closing,
 probability of force closure under pose and friction perturbations): positive when the quality
-is at least POSITIVE_QUALITY. Each view keeps all its positives and as many negatives (at
+is at least analytic.POSITIVE_QUALITY. Each view keeps all its positives and as many negatives (at
 least MIN_NEGATIVES), so the data are roughly balanced.
 
 Objects are cut into shards of SHARD_OBJECTS; shard k is seeded by (seed, k), so a rerun
@@ -51,11 +51,9 @@ TOP_TILT = np.deg2rad(15.0)
 MIN_ELEVATION = np.deg2rad(20.0)
 DISTANCE = (0.45, 0.75)  # m, camera to object
 AXIS_TILT = np.deg2rad(20.0)
-POSITIVE_QUALITY = 0.5
 MIN_NEGATIVES = 8
 SHARD_OBJECTS = 8
 SHARD_KEYS = ("crops", "quality", "bins", "depths", "positive", "clear_of_table", "object")  # per grasp, in every shard
-QUALITY_SAMPLES = 32
 RANDOM_DEPTH = (-0.01, 0.04)  # m, random candidates' TCP depth past the surface seen at their pixel
 ANTIPODAL_DEPTH = (-0.01, 0.02)  # m, antipodal candidates' TCP depth past the contact midpoint
 
@@ -121,10 +119,10 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     poses = image_grasp_poses(cols + CENTRE, rows + CENTRE, bin_angles()[bins], depths, intr, camera_pose)
     quality = np.zeros(len(poses))
     free = analytic.collision_free(scene, poses)
-    quality[free] = analytic.robust_quality(scene, poses[free], rng, QUALITY_SAMPLES)
+    quality[free] = analytic.robust_quality(scene, poses[free], rng, analytic.LABEL_SAMPLES)
     return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
             "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
-            "positive": quality >= POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses,
+            "positive": quality >= analytic.POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses,
             "collision_free": free}
 
 

@@ -33,6 +33,8 @@ from scenegrasp.core.hand import STANDOFF
 
 SIGMA_T, SIGMA_R = 0.005, np.deg2rad(3.0)  # grasp pose perturbation (m, rad)
 FRICTION_MEAN, FRICTION_SIGMA = 0.5, 0.1
+LABEL_SAMPLES = 32  # perturbations of the label (robust_quality) that trains the grasp network
+POSITIVE_QUALITY = 0.5  # the label is positive from this robust quality on
 DEPTHS = (-0.007, 0.0, 0.015)  # m, TCP moved this far past the contact midpoint along the approach (negative: shallower, still on the pad)
 PAD_GRID = 3
 PATCH_DEPTH = 0.001  # m, rays stopping this close to the first touch share the contact patch
