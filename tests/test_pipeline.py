@@ -11,7 +11,7 @@ from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make
 from scenegrasp.core.geometry import is_rigid
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp, grasp_frames, top_down_pose
-from scenegrasp.core.grasping.ranking import TCP_OFFSET, ArmReach, order_by_samples, rank, sample_support
+from scenegrasp.core.grasping.ranking import TCP_OFFSET, ArmReach, completed_label, order_by_samples, rank, sample_support
 from scenegrasp.core.views import render_views, view_poses
 from scenegrasp.sim.cell import SIM_BASE
 
@@ -160,6 +160,8 @@ def test_sample_support_counts_the_sampled_shapes_a_grasp_holds_on():
     assert support.tolist() == [0.5, 0.0, 1.0]  # held on 2 of 4 samples; never; object 2 has no samples
     neighbour = {1: _box(), 2: _box(0.06)}  # another object's mean shape where a finger comes down
     assert sample_support([across], neighbour, {1: [_box()]}).tolist() == [0.0]
+    across_label, beside_label = completed_label([across, beside], SceneGeometry([_box()]), np.random.default_rng(0))
+    assert across_label >= 0.5 and beside_label == 0.0
 
 
 def test_order_by_samples_puts_supported_grasps_first():
@@ -168,6 +170,8 @@ def test_order_by_samples_puts_supported_grasps_first():
     assert [g.quality for g in order_by_samples(grasps, support, "mean")] == [0.9, 0.8, 0.7, 0.6]
     assert [g.quality for g in order_by_samples(grasps, support, "support")] == [0.7, 0.9, 0.6, 0.8]
     assert [g.quality for g in order_by_samples(grasps, support, "majority")] == [0.7, 0.9, 0.8, 0.6]
+    label = np.array([0.3, 0.6, 0.5, 0.1])  # completed_label's: positive from analytic.POSITIVE_QUALITY on
+    assert [g.quality for g in order_by_samples(grasps, label, "label")] == [0.8, 0.7, 0.9, 0.6]
     with pytest.raises(ValueError, match="unknown sample order 'best'"):
         order_by_samples(grasps, support, "best")
 
@@ -271,9 +275,10 @@ def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_gra
     assert len({round(s.volume, 9) for s in shapes}) == SAMPLES  # each dropout mask its own shape
 
     by_mean = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
-    pipeline.sample_order = "support"
-    by_support = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
-    assert len(by_mean) > 3 and sorted(g.quality for g in by_mean) == sorted(g.quality for g in by_support)
+    for order in ("support", "label"):  # the same grasps, reordered
+        pipeline.sample_order = order
+        reordered = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
+        assert len(by_mean) > 3 and sorted(g.quality for g in by_mean) == sorted(g.quality for g in reordered)
     with pytest.raises(ValueError, match="unknown sample order 'best'"):
         GraspPipeline("cpu", sample_order="best")
 

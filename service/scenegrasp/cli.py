@@ -361,7 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the pipeline's)")
     p.add_argument("--sample-order", default="mean", choices=SAMPLE_ORDERS,
                    help="single, clutter: reorder stg's and sag's ranked grasps by their support across the Monte-Carlo "
-                        "samples (core/grasping/ranking.py; mean: not at all)")
+                        "samples, or (label) by the analytic label on the completed shapes (core/grasping/ranking.py; "
+                        "mean: not at all)")
     p.add_argument("--baseline-table-check", action="store_true",
                    help="single, clutter: the baseline (fcgqcnn) drops grasps whose swept hand enters the table plane "
                         "(default: reach alone, the paper's baseline)")

@@ -26,7 +26,9 @@ by quality, minus a centre-of-mass term where the object's shape is known.
   top grasp is collision-free and reachable, or where it is rated SIDE_VIEW_PENALTY better.
 - By the Monte-Carlo samples (``order_by_samples``, where the pipeline asks for it): each kept
   grasp's support, the share of its object's sampled shapes on which it holds (sample_support),
-  and the grasps reordered by it (SAMPLE_ORDERS).
+  and the grasps reordered by it (SAMPLE_ORDERS). Or ("label") by the analytic label itself on
+  the completed mean shapes and the table (completed_label): the network's rating and the label
+  on the shape it was rendered from part most in clutter (docs/bench/closes_on_nothing).
 
 Why the kinematics are written here: the solver runs damped least squares from 14 seeds, for
 both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
@@ -56,7 +58,8 @@ IK_ITERATIONS = 60
 IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
 SIDE_VIEW_PENALTY = 0.15  # quality a grasp from a side view gives up against one from the top view (docs/bench/side_views)
-SAMPLE_ORDERS = ("mean", "support", "majority")  # by the mean shape's score alone; support first; grasps held on most samples first
+# by the mean shape's score alone; support first; held on most samples first; positive label on the mean shape first
+SAMPLE_ORDERS = ("mean", "support", "majority", "label")
 CHECK_BATCH = 2  # grasps checked per batch, in multiples of the grasps asked for ...
 MIN_CHECK_BATCH = 16  # ... and at least this many (each batch is one inverse-kinematics solve of 60 iterations)
 
@@ -284,6 +287,14 @@ def sample_support(grasps: list[Grasp], meshes: dict[int, object], samples: dict
     return support
 
 
+def completed_label(grasps: list[Grasp], scene, rng: np.random.Generator) -> np.ndarray:
+    """(G,) the analytic label (grasping/analytic.robust_quality, the grasp network's training
+    label) of each grasp on ``scene`` (SceneGeometry: the completed meshes and the table)."""
+    from scenegrasp.core.grasping.analytic import LABEL_SAMPLES, robust_quality
+
+    return robust_quality(scene, np.array([g.pose for g in grasps]), rng, LABEL_SAMPLES)
+
+
 def check_sample_order(order: str) -> None:
     """ValueError naming ``order`` unless it is one of SAMPLE_ORDERS."""
     if order not in SAMPLE_ORDERS:
@@ -291,10 +302,15 @@ def check_sample_order(order: str) -> None:
 
 
 def order_by_samples(grasps: list[Grasp], support: np.ndarray, order: str) -> list[Grasp]:
-    """``grasps`` (in ranking's order) reordered by their ``support`` (G,) (sample_support) as
-    ``order`` says (SAMPLE_ORDERS): "mean" keeps them, "support" puts the best supported first
-    (ties in ranking's order), "majority" puts those held on more than half of the samples
-    first (each part in ranking's order)."""
+    """``grasps`` (in ranking's order) reordered by their ``support`` (G,) as ``order`` says
+    (SAMPLE_ORDERS): "mean" keeps them, "support" puts the best supported first (ties in
+    ranking's order), "majority" puts those held on more than half of the samples first, "label"
+    those whose completed_label is positive (analytic.POSITIVE_QUALITY) first (each part in
+    ranking's order). support: sample_support's shares, or completed_label's for "label"."""
+    from scenegrasp.core.grasping.analytic import POSITIVE_QUALITY
+
     check_sample_order(order)
-    key = {"mean": np.zeros(len(grasps)), "support": -np.asarray(support), "majority": -(np.asarray(support) > 0.5).astype(float)}[order]
+    support = np.asarray(support)
+    key = {"mean": np.zeros(len(grasps)), "support": -support, "majority": -(support > 0.5).astype(float),
+           "label": -(support >= POSITIVE_QUALITY).astype(float)}[order]
     return [grasps[i] for i in np.argsort(key, kind="stable")]
