@@ -118,6 +118,27 @@ def test_shard_format_and_determinism():
     assert np.array_equal(again["crops"], shard["crops"]) and np.array_equal(again["quality"], shard["quality"])
 
 
+def test_a_view_says_where_its_crops_are_so_another_rendering_can_be_cropped_alike():
+    """label_view's rows, cols and camera_pose locate its crops: the same crops of a clean rendering
+    of the same mesh differ from the view's noisy ones by the noise alone (a few mm), and crops
+    shifted by 8 pixels (2 cm) differ by much more."""
+    from scenegrasp.core.camera import raycast_depth
+    from scenegrasp.core.grasping.image_grasps import extract_crops
+
+    _, mesh, view, _ = next(gqcnn_data.labelled_views(_config(["primitive_0001"]), 0))
+    clean, _ = raycast_depth(analytic.SceneGeometry([mesh], cast_table=True).raycaster, view["camera_pose"],
+                             gqcnn_data.view_intrinsics(mesh, view["camera_pose"]))
+    same = extract_crops(clean, view["rows"], view["cols"], view["depths"])
+    shifted = extract_crops(clean, view["rows"] + 8, view["cols"] - 8, view["depths"])
+    noisy = view["crops"].astype(np.float32)
+
+    def off(crops):  # m, typical difference from the view's crops, each crop's offset removed (the noise scales depth)
+        diff = crops - noisy
+        return float(np.mean(np.abs(diff - np.median(diff, axis=(1, 2), keepdims=True))))
+
+    assert off(same) < 0.003 and off(shifted) > 3 * off(same)
+
+
 def test_generate_resumes_and_refuses_another_config(tmp_path):
     names = [f"primitive_{i:04d}" for i in range(gqcnn_data.SHARD_OBJECTS + 1)]  # two shards
     config = _config(names)

@@ -80,6 +80,11 @@ def _camera_pose(target: np.ndarray, views: str, rng: np.random.Generator) -> np
     return camera_on_sphere(target, rng.uniform(*DISTANCE), elevation, rng.uniform(0, 2 * np.pi))
 
 
+def view_intrinsics(mesh, camera_pose: np.ndarray):
+    """The metric view's intrinsics (IMAGE px square, PIXEL_SIZE at the distance of ``mesh``'s centroid)."""
+    return metric_intrinsics(float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid)), IMAGE, IMAGE)
+
+
 def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipodal_points: int = 400,
                random_candidates: int = 100) -> dict[str, np.ndarray]:
     """Labelled candidates of one view of ``mesh`` (world frame, resting on z = 0).
@@ -88,12 +93,12 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     quality (G,), bins (G,), depths (G,) m, ``positive`` (G,) bool, ``clear_of_table`` (G,) bool
     (the swept hand stays above the table, analytic.clear_of_table: the grasps a planner that knows
     the table plane would ask the network about), and, which shards do not store, ``poses``
-    (G, 4, 4) the labelled (snapped) grasps in the world frame and ``collision_free`` (G,) bool;
-    nothing balanced yet.
+    (G, 4, 4) the labelled (snapped) grasps in the world frame, ``collision_free`` (G,) bool and
+    ``rows``, ``cols`` (G,) where their crops start in the view (view_intrinsics), and
+    ``camera_pose`` (4, 4) the view's; nothing balanced yet.
     """
     scene = analytic.SceneGeometry([mesh], cast_table=True)
-    distance = float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid))
-    intr = metric_intrinsics(distance, IMAGE, IMAGE)
+    intr = view_intrinsics(mesh, camera_pose)
     clean, ids = raycast_depth(scene.raycaster, camera_pose, intr)
     noisy = paper_noise(clean, rng)
 
@@ -123,7 +128,7 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
             "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
             "positive": quality >= analytic.POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses,
-            "collision_free": free}
+            "collision_free": free, "rows": rows, "cols": cols, "camera_pose": camera_pose}
 
 
 def balance(view: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:

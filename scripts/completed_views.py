@@ -1,0 +1,123 @@
+"""Does the grasp network read renderings of completed shapes as it reads those of true ones?
+(issue 17, item 3: networks trained for the views they see.)
+
+The planner (STG) asks the top-view network about a rendering of the completed scene, but the
+network was trained on renderings of true meshes. For each object of a set (default: val), the
+datagen's own views are made again (gqcnn_data.labelled_views: same stable poses, top cameras,
+candidates and true labels, for ``--seed``). Each object is also seen from an input camera (45 deg
+above the table, 0.7 m, a random azimuth; an open3d ray cast of the true mesh and the table with
+the paper's noise, KINECT intrinsics), its points above the table are completed by the shipped
+completion network, and the completed mesh is rendered from the same top camera with the same
+noise model. Every candidate then has two crops at the same pixel and depth: from the true
+rendering and from the completed one; and two labels: the true one (the datagen's) and the
+analytic label on the completed mesh.
+
+Printed, for the shipped ``top`` network (or ``--model``), among candidates clear of the table
+(the ones a planner that knows the table asks about):
+- true crops against true labels: the datagen's figure (what the model card measures);
+- completed crops against true labels: what the planner gets;
+- completed crops against completed labels: whether the network reads the completed rendering as
+  the label reads the completed shape (if so, the gap above is the completion's);
+- each view's best-rated candidate (as the planner picks, among those collision-free on the shape
+  it sees): the share whose true label is positive, for true and for completed crops.
+
+Run: ``python scripts/completed_views.py --objects val --views-per-object 2 --out F.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+from tqdm import tqdm
+
+from scenegrasp.core.camera import KINECT, backproject_valid, raycast_depth
+from scenegrasp.core.completion.complete import ShapeCompleter
+from scenegrasp.core.geometry import camera_on_sphere, transform_points
+from scenegrasp.core.grasping import analytic, fcgqcnn
+from scenegrasp.core.grasping.image_grasps import extract_crops
+from scenegrasp.core.noise import paper_noise
+from scenegrasp.sim.objects import object_names
+from scenegrasp.training.gqcnn_data import DatagenConfig, labelled_views, view_intrinsics
+from scenegrasp.training.gqcnn_train import classification_metrics, predict
+
+INPUT_DISTANCE, INPUT_ELEVATION = 0.7, np.deg2rad(45.0)  # m, rad: the camera the object is completed from
+ABOVE_TABLE = 0.005  # m, observed points higher than this are the object's
+
+
+def completed_mesh(mesh, completer: ShapeCompleter, rng: np.random.Generator):
+    """The shipped completion of ``mesh`` (world, on z = 0) seen from a random input camera; None if empty."""
+    pose = camera_on_sphere(mesh.centroid, INPUT_DISTANCE, INPUT_ELEVATION, rng.uniform(0, 2 * np.pi))
+    clean, _ = raycast_depth(analytic.SceneGeometry([mesh], cast_table=True).raycaster, pose, KINECT)
+    points, _ = backproject_valid(paper_noise(clean, rng), KINECT)
+    points = transform_points(pose, points)
+    points = points[points[:, 2] > ABOVE_TABLE]
+    if len(points) < 50:
+        return None
+    return completer.complete([points], pose, seed=0)[0].mesh
+
+
+def compare_view(view: dict, mesh, completed, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The view's candidates with their crops of the ``completed`` mesh's rendering (the same
+    pixels and depths as those of the true ``mesh``) and their labels on it (arrays over G)."""
+    scene = analytic.SceneGeometry([completed], cast_table=True)
+    clean, _ = raycast_depth(scene.raycaster, view["camera_pose"], view_intrinsics(mesh, view["camera_pose"]))
+    crops = extract_crops(paper_noise(clean, rng), view["rows"], view["cols"], view["depths"]).astype(np.float16)
+    free = analytic.collision_free(scene, view["poses"])
+    quality = np.zeros(len(free))
+    quality[free] = analytic.robust_quality(scene, view["poses"][free], rng, analytic.LABEL_SAMPLES)
+    return {"completed_crops": crops, "completed_free": free, "completed_positive": quality >= analytic.POSITIVE_QUALITY}
+
+
+def best_positive(scores: np.ndarray, candidates: np.ndarray, positive: np.ndarray) -> float | None:
+    """Whether the best-scored of ``candidates`` (bool mask) is ``positive``; None if there is none."""
+    if not candidates.any():
+        return None
+    return float(positive[np.flatnonzero(candidates)[np.argmax(scores[candidates])]])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="val")
+    parser.add_argument("--model", default="top")
+    parser.add_argument("--views-per-object", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args()
+    model, _ = fcgqcnn.load(args.model)
+    completer, rng = ShapeCompleter(), np.random.default_rng(args.seed)
+    config = DatagenConfig(objects=object_names(args.objects), views="top", views_per_object=args.views_per_object, seed=args.seed)
+    parts, best = [], {"true crops": [], "completed crops": []}
+    for shard in tqdm(range(config.n_shards), desc="completed views", unit="shard"):
+        for _, mesh, view, _ in labelled_views(config, shard):
+            completed = completed_mesh(mesh, completer, rng)
+            if completed is None:
+                continue
+            both = compare_view(view, mesh, completed, rng)
+            clear = view["clear_of_table"]
+            true_scores = predict(model, view["crops"], view["bins"])
+            completed_scores = predict(model, both["completed_crops"], view["bins"])
+            for name, scores, free in (("true crops", true_scores, view["collision_free"]),
+                                       ("completed crops", completed_scores, both["completed_free"])):
+                best[name].append(best_positive(scores, clear & free, view["positive"]))
+            parts.append({"true": true_scores[clear], "completed": completed_scores[clear], "positive": view["positive"][clear],
+                          "completed_positive": both["completed_positive"][clear]})
+    cat = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    metrics = {"true crops, true labels": classification_metrics(cat["positive"], cat["true"]),
+               "completed crops, true labels": classification_metrics(cat["positive"], cat["completed"]),
+               "completed crops, labels on the completed mesh": classification_metrics(cat["completed_positive"], cat["completed"]),
+               "true crops, labels on the completed mesh": classification_metrics(cat["completed_positive"], cat["true"])}
+    best_share = {name: {"views": len([b for b in v if b is not None]), "true_label_positive": float(np.mean([b for b in v if b is not None]))}
+                  for name, v in best.items()}
+    for name, m in metrics.items():
+        print(f"{name:48s} balanced accuracy {m['balanced_accuracy']:.3f}  precision {m['precision']:.3f}  AP {m['ap']:.3f}  n {m['n']}")
+    for name, b in best_share.items():
+        print(f"best-rated candidate per view, {name:16s}: true label positive in {100 * b['true_label_positive']:.1f} % of {b['views']} views")
+    with open(args.out, "w") as f:
+        json.dump({"objects": args.objects, "model": args.model, "views_per_object": args.views_per_object, "seed": args.seed,
+                   "views": len(parts), "metrics": metrics, "best_rated": best_share}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
