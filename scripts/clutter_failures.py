@@ -12,14 +12,15 @@ For each such grasp:
 - rating: whether the grasp was rated MIN_QUALITY or more, since the paper's protocol executes
   the best grasp whatever its rating.
 
-Every executed grasp, held or not, also gets its true label (``true_quality``: the analytic
-robust quality the training labels and the oracle use, on the true meshes and the table; 0 when
-the hand collides there), the same label on the scene the planner completed
-(``completed_quality``: the frame's regions completed again with the plan's seed, as the pipeline
-did), and its target's middle extent (the oriented bounding box's middle side: over the stroke,
-only one side of the object fits between the fingers). A grasp rated high whose true label is low
-is the completion's error when its completed label is high (the completed shape holds it, the true
-one does not), the grasp network's when that is low too.
+Every executed grasp, held or not, also gets its true label (``true_quality``: analytic.label,
+the grasp network's training label, on the true meshes and the table; 0 when the hand collides
+there), the same label on the scene the planner completed (``completed_quality``: the frame's
+regions completed again with the plan's seed, as the pipeline did, with the true table plane
+z = 0, which the estimated one is within about 1 mm of; None for ``fcgqcnn``, which completes
+nothing), and its target's middle extent (the oriented bounding box's middle side: over the
+stroke, only one side of the object fits between the fingers). A grasp rated high whose true
+label is low was misjudged on a completed shape that holds it when its completed label is high,
+and rated high against the completed shape's own label when that is low too.
 
 The rounds are the benchmark's (harness.run_clutter, same seeds), so the same command gives the
 same attempts as ``bench clutter``. Prints the counts and writes every failed grasp to ``--out``.
@@ -56,7 +57,7 @@ def true_meshes(frame, models: dict) -> list[trimesh.Trimesh]:
 
 
 def regions_of(frame):
-    """The frame's points above the table (world frame) and its regions, as the pipeline segments them."""
+    """The frame placed in the simulator's cell (its points in the cell frame) and its regions, as the pipeline segments them."""
     located = locate(frame, SIM_CELL)
     return located, segment(located.points, (invert(located.cell_pose) @ frame.camera_pose)[:3, 3])
 
@@ -82,11 +83,8 @@ def region_shares(frame, object_id: int, meshes: list[trimesh.Trimesh]) -> np.nd
 
 
 def label(meshes: list[trimesh.Trimesh], pose: np.ndarray, rng: np.random.Generator) -> float:
-    """The analytic label of ``pose`` (4, 4) on ``meshes`` (world) and the table: 0 if the swept hand collides."""
-    scene = analytic.SceneGeometry(meshes)
-    if not analytic.collision_free(scene, pose[None])[0]:
-        return 0.0
-    return float(analytic.robust_quality(scene, pose[None], rng, analytic.LABEL_SAMPLES)[0])
+    """analytic.label of ``pose`` (4, 4) on ``meshes`` (world) and the table z = 0."""
+    return float(analytic.label(analytic.SceneGeometry(meshes), pose[None], rng)[0][0])
 
 
 def held_by_kind(executed: list[dict]) -> list[dict]:
@@ -97,10 +95,10 @@ def held_by_kind(executed: list[dict]) -> list[dict]:
     for e in executed:
         size = ("no target" if not np.isfinite(e["middle_extent_m"]) else
                 "wider than the stroke" if e["middle_extent_m"] >= hand.MAX_OPENING else "fits across two sides")
-        groups[(size, e["quality"] >= MIN_QUALITY, e["true_quality"] >= analytic.POSITIVE_QUALITY,
-                e["completed_quality"] >= analytic.POSITIVE_QUALITY)].append(e["held"])
+        completed = None if e["completed_quality"] is None else e["completed_quality"] >= analytic.POSITIVE_QUALITY
+        groups[(size, e["quality"] >= MIN_QUALITY, e["true_quality"] >= analytic.POSITIVE_QUALITY, completed)].append(e["held"])
     return [{"size": k[0], "rated_ok": k[1], "true_label_ok": k[2], "completed_label_ok": k[3], "grasps": len(v), "held": float(np.mean(v))}
-            for k, v in sorted(groups.items())]
+            for k, v in sorted(groups.items(), key=lambda item: str(item[0]))]
 
 
 def main() -> None:
@@ -116,6 +114,7 @@ def main() -> None:
     middle = {o.name: float(oriented_extents(o.mesh)[1]) for o in objects}
     rows, executed, rng = [], [], np.random.default_rng(args.seed)
     planner = make_planner(args.planner, objects, args.seed)
+    completes = planner.method != "baseline"
 
     def check(trial, frame, grasp):
         if grasp is None:
@@ -124,7 +123,7 @@ def main() -> None:
         if trial.reason not in NEVER_REACHED:  # the hand moved in
             executed.append({"scene": trial.scene, "attempt": trial.attempt, "aimed_at": trial.aimed_at, "held": trial.success,
                              "quality": grasp.quality, "true_quality": label(meshes, grasp.pose, rng),
-                             "completed_quality": label(completed_meshes(planner, frame), grasp.pose, rng),
+                             "completed_quality": label(completed_meshes(planner, frame), grasp.pose, rng) if completes else None,
                              "middle_extent_m": middle.get(trial.aimed_at, float("nan"))})
         if trial.success:
             return
@@ -146,7 +145,8 @@ def main() -> None:
     print(f"{len(executed)} executed grasps, held by target size, rating (>= {MIN_QUALITY}), true and completed label (>= {analytic.POSITIVE_QUALITY}):")
     for k in kinds:
         print(f"  {k['grasps']:4d}  held {100 * k['held']:5.1f} %  {k['size']:22s} rated {'ok ' if k['rated_ok'] else 'low'}  "
-              f"true label {'ok ' if k['true_label_ok'] else 'low'}  completed label {'ok' if k['completed_label_ok'] else 'low'}")
+              f"true label {'ok ' if k['true_label_ok'] else 'low'}  completed label "
+              f"{'-' if k['completed_label_ok'] is None else 'ok' if k['completed_label_ok'] else 'low'}")
     with open(args.out, "w") as f:
         json.dump({"planner": args.planner, "objects": args.objects, "scenes": args.scenes, "seed": args.seed,
                    "min_quality": MIN_QUALITY, "merged_share": MERGED_SHARE,

@@ -15,11 +15,12 @@ analytic label on the completed mesh.
 Printed, for the shipped ``top`` network (or ``--model``), among candidates clear of the table
 (the ones a planner that knows the table asks about):
 - true crops against true labels: the datagen's figure (what the model card measures);
-- completed crops against true labels: what the planner gets;
-- completed crops against completed labels: whether the network reads the completed rendering as
-  the label reads the completed shape (if so, the gap above is the completion's);
+- completed crops against true labels: the network on what STG shows it, judged by the truth;
+- completed crops against completed labels: how far the network follows the shape it is shown;
 - each view's best-rated candidate (as the planner picks, among those collision-free on the shape
   it sees): the share whose true label is positive, for true and for completed crops.
+The candidates are the datagen's, made on the true mesh (antipodal pairs and pixels of the true
+object), so fewer of them are antipodal on the completed shape than a planner's own would be.
 
 Run: ``python scripts/completed_views.py --objects val --views-per-object 2 --out F.json``.
 """
@@ -38,12 +39,12 @@ from scenegrasp.core.geometry import camera_on_sphere, transform_points
 from scenegrasp.core.grasping import analytic, fcgqcnn
 from scenegrasp.core.grasping.image_grasps import extract_crops
 from scenegrasp.core.noise import paper_noise
+from scenegrasp.core.perception import MIN_REGION_POINTS, TABLE_MARGIN
 from scenegrasp.sim.objects import object_names
 from scenegrasp.training.gqcnn_data import DatagenConfig, labelled_views, view_intrinsics
 from scenegrasp.training.gqcnn_train import classification_metrics, predict
 
 INPUT_DISTANCE, INPUT_ELEVATION = 0.7, np.deg2rad(45.0)  # m, rad: the camera the object is completed from
-ABOVE_TABLE = 0.005  # m, observed points higher than this are the object's
 
 
 def completed_mesh(mesh, completer: ShapeCompleter, rng: np.random.Generator):
@@ -52,8 +53,8 @@ def completed_mesh(mesh, completer: ShapeCompleter, rng: np.random.Generator):
     clean, _ = raycast_depth(analytic.SceneGeometry([mesh], cast_table=True).raycaster, pose, KINECT)
     points, _ = backproject_valid(paper_noise(clean, rng), KINECT)
     points = transform_points(pose, points)
-    points = points[points[:, 2] > ABOVE_TABLE]
-    if len(points) < 50:
+    points = points[points[:, 2] > TABLE_MARGIN]  # the object's points, as perception keeps them
+    if len(points) < MIN_REGION_POINTS:
         return None
     return completer.complete([points], pose, seed=0)[0].mesh
 
@@ -64,9 +65,7 @@ def compare_view(view: dict, mesh, completed, rng: np.random.Generator) -> dict[
     scene = analytic.SceneGeometry([completed], cast_table=True)
     clean, _ = raycast_depth(scene.raycaster, view["camera_pose"], view_intrinsics(mesh, view["camera_pose"]))
     crops = extract_crops(paper_noise(clean, rng), view["rows"], view["cols"], view["depths"]).astype(np.float16)
-    free = analytic.collision_free(scene, view["poses"])
-    quality = np.zeros(len(free))
-    quality[free] = analytic.robust_quality(scene, view["poses"][free], rng, analytic.LABEL_SAMPLES)
+    quality, free = analytic.label(scene, view["poses"], rng)
     return {"completed_crops": crops, "completed_free": free, "completed_positive": quality >= analytic.POSITIVE_QUALITY}
 
 

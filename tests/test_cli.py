@@ -79,7 +79,7 @@ def test_bench_keeps_other_planners_only_when_their_options_match(tmp_path, caps
     # the naive trials were made with seed 0: a seed-1 oracle run beside them is refused before any trial runs
     assert main([*base, "--planner", "oracle", "--seed", "1"]) == 2
     err = capsys.readouterr().err
-    assert "naive" in err and "seed 0 there, 1 here" in err
+    assert "naive" in err and "seed: 0 there, 1 here" in err
     assert {t["planner"] for t in json.loads((tmp_path / "results.json").read_text())["trials"]} == {"naive"}
     assert main([*base, "--planner", "oracle"]) == 0  # same options: merged
     result = json.loads((tmp_path / "results.json").read_text())

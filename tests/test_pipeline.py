@@ -255,7 +255,7 @@ def test_plan_seeds_itself_and_leaves_its_answer_alone():
         first.objects[0].bounds = []
 
 
-def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_grasps():
+def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_grasps(monkeypatch):
     from pathlib import Path
 
     from scenegrasp.core.completion.complete import SAMPLES, sample_meshes
@@ -279,6 +279,11 @@ def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_gra
         pipeline.sample_order = order
         reordered = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
         assert len(by_mean) > 3 and sorted(g.quality for g in by_mean) == sorted(g.quality for g in reordered)
+    import scenegrasp.core.pipeline as pipeline_module  # the label order asks completed_label about the ranked grasps
+
+    monkeypatch.setattr(pipeline_module, "completed_label", lambda grasps, scene, rng: np.arange(len(grasps)) == len(grasps) - 1)
+    only_last_positive = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
+    assert [g.quality for g in only_last_positive] == [g.quality for g in by_mean[-1:] + by_mean[:-1]]
     with pytest.raises(ValueError, match="unknown sample order 'best'"):
         GraspPipeline("cpu", sample_order="best")
 

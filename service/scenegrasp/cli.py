@@ -16,7 +16,6 @@ from scenegrasp_client.robot_loop import CAMERA_MODES
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-
 def _floats(text: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",") if v.strip()]

@@ -112,22 +112,33 @@ def wilcoxon_tests(paired: dict[str, dict[str, float]]) -> list[dict]:
     return tests
 
 
+OPTIONS_BEFORE_THEY_EXISTED = {"mc_samples": None, "sample_order": "mean", "baseline_table_check": False,
+                               "remember_failures": False}  # meta keys newer than some results files: what those files ran with
+
+
 def previous_trials(path: Path, kind: str, meta: dict, planners: list[str]) -> list[dict]:
     """The trials of planners other than ``planners`` already in the results file ``path``, to be
     written beside the new ones; none if the file holds another kind of benchmark. Raises
     ValueError naming the options when such trials were made with another ``meta`` than this
-    run's: one results file describes one set of options."""
+    run's (a key the file lacks counts as OPTIONS_BEFORE_THEY_EXISTED says): one results file
+    describes one set of options."""
     if not path.exists():
         return []
     old = json.loads(path.read_text())
     if old.get("kind") != kind:
         return []
     kept = [t for t in old["trials"] if t["planner"] not in planners]
-    old_meta, meta = old.get("meta", {}), json.loads(json.dumps(meta))  # compared as the file stores them
-    differing = sorted(k for k in meta.keys() | old_meta.keys() if old_meta.get(k) != meta.get(k))
+    meta = json.loads(json.dumps(meta))  # compared as the file stores them
+    old_meta = {k: v for k, v in OPTIONS_BEFORE_THEY_EXISTED.items() if k in meta} | old.get("meta", {})
+    missing = object()
+    differing = sorted(k for k in meta.keys() | old_meta.keys() if old_meta.get(k, missing) != meta.get(k, missing))
+
+    def shown(value) -> str:
+        return "absent" if value is missing else repr(value) if len(repr(value)) <= 60 else "another value"
+
     if kept and differing:
         raise ValueError(f"{path} holds trials of {', '.join(sorted({t['planner'] for t in kept}))} made with other options "
-                         f"({', '.join(f'{k} {old_meta.get(k)!r} there, {meta.get(k)!r} here' for k in differing)}): "
+                         f"({', '.join(f'{k}: {shown(old_meta.get(k, missing))} there, {shown(meta.get(k, missing))} here' for k in differing)}): "
                          "write to another --out, or rerun those planners in the same command")
     return kept
 

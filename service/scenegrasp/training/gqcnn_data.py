@@ -122,9 +122,7 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     inside = (rows >= 0) & (cols >= 0) & (rows + CROP <= IMAGE) & (cols + CROP <= IMAGE)
     rows, cols, bins, depths = rows[inside], cols[inside], bins[inside], depths[inside]
     poses = image_grasp_poses(cols + CENTRE, rows + CENTRE, bin_angles()[bins], depths, intr, camera_pose)
-    quality = np.zeros(len(poses))
-    free = analytic.collision_free(scene, poses)
-    quality[free] = analytic.robust_quality(scene, poses[free], rng, analytic.LABEL_SAMPLES)
+    quality, free = analytic.label(scene, poses, rng)
     return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
             "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
             "positive": quality >= analytic.POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses,

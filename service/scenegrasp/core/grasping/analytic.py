@@ -220,6 +220,15 @@ def perturb(poses: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
     return rep
 
 
+def label(scene: SceneGeometry, poses: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The grasp network's training label of ``poses`` (G, 4, 4) on ``scene``: (G,) robust quality
+    over LABEL_SAMPLES perturbations, 0 where the swept hand collides; and (G,) collision-free."""
+    quality = np.zeros(len(poses))
+    free = collision_free(scene, poses)
+    quality[free] = robust_quality(scene, poses[free], rng, LABEL_SAMPLES)
+    return quality, free
+
+
 def robust_quality(scene: SceneGeometry, poses: np.ndarray, rng: np.random.Generator, samples: int = 16) -> np.ndarray:
     """(G,) probability of force closure of ``poses`` under pose and friction perturbations."""
     if len(poses) == 0:

@@ -288,11 +288,11 @@ def sample_support(grasps: list[Grasp], meshes: dict[int, object], samples: dict
 
 
 def completed_label(grasps: list[Grasp], scene, rng: np.random.Generator) -> np.ndarray:
-    """(G,) the analytic label (grasping/analytic.robust_quality, the grasp network's training
-    label) of each grasp on ``scene`` (SceneGeometry: the completed meshes and the table)."""
-    from scenegrasp.core.grasping.analytic import LABEL_SAMPLES, robust_quality
+    """(G,) the analytic label (grasping/analytic.label, the grasp network's training label) of
+    each grasp on ``scene`` (SceneGeometry: the completed meshes and the table)."""
+    from scenegrasp.core.grasping.analytic import label
 
-    return robust_quality(scene, np.array([g.pose for g in grasps]), rng, LABEL_SAMPLES)
+    return label(scene, np.array([g.pose for g in grasps]), rng)[0]
 
 
 def check_sample_order(order: str) -> None:
@@ -310,7 +310,7 @@ def order_by_samples(grasps: list[Grasp], support: np.ndarray, order: str) -> li
     from scenegrasp.core.grasping.analytic import POSITIVE_QUALITY
 
     check_sample_order(order)
-    support = np.asarray(support)
+    support = np.asarray(support, float)
     key = {"mean": np.zeros(len(grasps)), "support": -support, "majority": -(support > 0.5).astype(float),
            "label": -(support >= POSITIVE_QUALITY).astype(float)}[order]
     return [grasps[i] for i in np.argsort(key, kind="stable")]
