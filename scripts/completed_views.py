@@ -19,8 +19,11 @@ Printed, for the shipped ``top`` network (or ``--model``), among candidates clea
 - completed crops against completed labels: how far the network follows the shape it is shown;
 - each view's best-rated candidate (as the planner picks, among those collision-free on the shape
   it sees): the share whose true label is positive, for true and for completed crops.
-The candidates are the datagen's, made on the true mesh (antipodal pairs and pixels of the true
-object), so fewer of them are antipodal on the completed shape than a planner's own would be.
+These candidates are the datagen's, made on the true mesh (antipodal pairs and pixels of the true
+object), so fewer of them are antipodal on the completed shape than a planner's own would be. So
+the completed view also gets candidates of its own, made on the completed mesh as the datagen
+makes them on a true one (gqcnn_data.label_view with ``truth``), labelled on the true mesh: the
+network's figures on those against their true labels, and the best-rated one per view.
 
 Run: ``python scripts/completed_views.py --objects val --views-per-object 2 --out F.json``.
 """
@@ -41,7 +44,7 @@ from scenegrasp.core.grasping.image_grasps import extract_crops
 from scenegrasp.core.noise import paper_noise
 from scenegrasp.core.perception import MIN_REGION_POINTS, TABLE_MARGIN
 from scenegrasp.sim.objects import object_names
-from scenegrasp.training.gqcnn_data import DatagenConfig, labelled_views, view_intrinsics
+from scenegrasp.training.gqcnn_data import DatagenConfig, label_view, labelled_views, view_intrinsics
 from scenegrasp.training.gqcnn_train import classification_metrics, predict
 
 INPUT_DISTANCE, INPUT_ELEVATION = 0.7, np.deg2rad(45.0)  # m, rad: the camera the object is completed from
@@ -86,8 +89,9 @@ def main() -> None:
     args = parser.parse_args()
     model, _ = fcgqcnn.load(args.model)
     completer, rng = ShapeCompleter(), np.random.default_rng(args.seed)
+    own_rng = np.random.default_rng([args.seed, 1])  # the completed views' own candidates draw apart, so the rest repeats
     config = DatagenConfig(objects=object_names(args.objects), views="top", views_per_object=args.views_per_object, seed=args.seed)
-    parts, best = [], {"true crops": [], "completed crops": []}
+    parts, own, best = [], [], {"true crops": [], "completed crops": [], "completed view's own candidates": []}
     for shard in tqdm(range(config.n_shards), desc="completed views", unit="shard"):
         for _, mesh, view, _ in labelled_views(config, shard):
             completed = completed_mesh(mesh, completer, rng)
@@ -102,17 +106,25 @@ def main() -> None:
                 best[name].append(best_positive(scores, clear & free, view["positive"]))
             parts.append({"true": true_scores[clear], "completed": completed_scores[clear], "positive": view["positive"][clear],
                           "completed_positive": both["completed_positive"][clear]})
+            planner_view = label_view(completed, view["camera_pose"], own_rng, truth=mesh)
+            scores = predict(model, planner_view["crops"], planner_view["bins"])
+            kept = planner_view["clear_of_table"]
+            seen_free = analytic.collision_free(analytic.SceneGeometry([completed]), planner_view["poses"])
+            best["completed view's own candidates"].append(best_positive(scores, kept & seen_free, planner_view["positive"]))
+            own.append({"scores": scores[kept], "positive": planner_view["positive"][kept]})
     cat = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
     metrics = {"true crops, true labels": classification_metrics(cat["positive"], cat["true"]),
                "completed crops, true labels": classification_metrics(cat["positive"], cat["completed"]),
                "completed crops, labels on the completed mesh": classification_metrics(cat["completed_positive"], cat["completed"]),
-               "true crops, labels on the completed mesh": classification_metrics(cat["completed_positive"], cat["true"])}
+               "true crops, labels on the completed mesh": classification_metrics(cat["completed_positive"], cat["true"]),
+               "completed view's own candidates, true labels": classification_metrics(
+                   np.concatenate([o["positive"] for o in own]), np.concatenate([o["scores"] for o in own]))}
     best_share = {name: {"views": len([b for b in v if b is not None]), "true_label_positive": float(np.mean([b for b in v if b is not None]))}
                   for name, v in best.items()}
     for name, m in metrics.items():
         print(f"{name:48s} balanced accuracy {m['balanced_accuracy']:.3f}  precision {m['precision']:.3f}  AP {m['ap']:.3f}  n {m['n']}")
     for name, b in best_share.items():
-        print(f"best-rated candidate per view, {name:16s}: true label positive in {100 * b['true_label_positive']:.1f} % of {b['views']} views")
+        print(f"best-rated candidate per view, {name:32s}: true label positive in {100 * b['true_label_positive']:.1f} % of {b['views']} views")
     with open(args.out, "w") as f:
         json.dump({"objects": args.objects, "model": args.model, "views_per_object": args.views_per_object, "seed": args.seed,
                    "views": len(parts), "metrics": metrics, "best_rated": best_share}, f, indent=1)

@@ -118,6 +118,21 @@ def test_shard_format_and_determinism():
     assert np.array_equal(again["crops"], shard["crops"]) and np.array_equal(again["quality"], shard["quality"])
 
 
+def test_a_view_labelled_on_another_mesh_takes_its_labels_from_that_mesh():
+    """label_view with ``truth``: the view and candidates are the given mesh's, the labels the
+    truth's. A truth 20 cm away leaves every candidate negative; the mesh itself as truth gives the
+    usual labels."""
+    mesh = trimesh.creation.box(extents=(0.05, 0.07, 0.10))
+    mesh.apply_translation([0.0, 0.0, 0.05])
+    elsewhere = mesh.copy().apply_translation([0.2, 0.0, 0.0])
+    pose = camera_on_sphere(mesh.centroid, 0.6, np.pi / 2 - 0.1, 0.3)
+    usual = gqcnn_data.label_view(mesh, pose, np.random.default_rng(0), 150, 40)
+    itself = gqcnn_data.label_view(mesh, pose, np.random.default_rng(0), 150, 40, truth=mesh)
+    away = gqcnn_data.label_view(mesh, pose, np.random.default_rng(0), 150, 40, truth=elsewhere)
+    assert usual["positive"].any() and np.array_equal(usual["quality"], itself["quality"])
+    assert np.array_equal(away["crops"], usual["crops"]) and not away["positive"].any()
+
+
 def test_a_view_says_where_its_crops_are_so_another_rendering_can_be_cropped_alike():
     """label_view's rows, cols and camera_pose locate its crops: the same crops of a clean rendering
     of the same mesh differ from the view's noisy ones by the noise alone (a few mm), and crops

@@ -86,8 +86,10 @@ def view_intrinsics(mesh, camera_pose: np.ndarray):
 
 
 def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipodal_points: int = 400,
-               random_candidates: int = 100) -> dict[str, np.ndarray]:
-    """Labelled candidates of one view of ``mesh`` (world frame, resting on z = 0).
+               random_candidates: int = 100, truth=None) -> dict[str, np.ndarray]:
+    """Labelled candidates of one view of ``mesh`` (world frame, resting on z = 0), labelled on
+    ``truth`` (default: ``mesh``; given a completed ``mesh`` and its true object, the view and its
+    candidates are what a planner sees, the labels what the true object does).
 
     Returns arrays over G candidates: crops (G, CROP, CROP) float16 (depth minus grasp depth, m),
     quality (G,), bins (G,), depths (G,) m, ``positive`` (G,) bool, ``clear_of_table`` (G,) bool
@@ -122,7 +124,7 @@ def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipoda
     inside = (rows >= 0) & (cols >= 0) & (rows + CROP <= IMAGE) & (cols + CROP <= IMAGE)
     rows, cols, bins, depths = rows[inside], cols[inside], bins[inside], depths[inside]
     poses = image_grasp_poses(cols + CENTRE, rows + CENTRE, bin_angles()[bins], depths, intr, camera_pose)
-    quality, free = analytic.label(scene, poses, rng)
+    quality, free = analytic.label(scene if truth is None else analytic.SceneGeometry([truth]), poses, rng)
     return {"crops": extract_crops(noisy, rows, cols, depths).astype(np.float16), "quality": quality.astype(np.float32),
             "bins": bins.astype(np.uint8), "depths": depths.astype(np.float32),
             "positive": quality >= analytic.POSITIVE_QUALITY, "clear_of_table": analytic.clear_of_table(poses), "poses": poses,
