@@ -62,18 +62,16 @@ def regions_of(frame):
     return located, segment(located.points, (invert(located.cell_pose) @ frame.camera_pose)[:3, 3])
 
 
-def completed_meshes(planner, frame) -> list[trimesh.Trimesh]:
-    """The planner's completed meshes (world frame) of the frame's regions, with the plan's seed."""
-    located, regions = regions_of(frame)  # points in the cell frame, as the pipeline completes them
+def completed_meshes(planner, frame, located, regions) -> list[trimesh.Trimesh]:
+    """The planner's completed meshes (world frame) of the frame's regions (regions_of), with the plan's seed."""
     camera_in_cell = invert(located.cell_pose) @ frame.camera_pose
     completed = planner.pipeline.completer.complete([located.points[r] for r in regions], camera_in_cell, seed=planner.seed)
     return [c.mesh.copy().apply_transform(located.cell_pose) for c in completed if c.mesh is not None]
 
 
-def region_shares(frame, object_id: int, meshes: list[trimesh.Trimesh]) -> np.ndarray:
-    """The share of the region ``object_id`` (1-based, as the pipeline numbers them) nearest each
-    true mesh, largest first; empty when the region cannot be found again."""
-    located, regions = regions_of(frame)
+def region_shares(located, regions, object_id: int, meshes: list[trimesh.Trimesh]) -> np.ndarray:
+    """The share of the region ``object_id`` (1-based, as the pipeline numbers them; regions_of)
+    nearest each true mesh, largest first; empty when the region cannot be found again."""
     if not 1 <= object_id <= len(regions):
         return np.zeros(0)
     points = transform_points(located.cell_pose, located.points[regions[object_id - 1]])
@@ -119,15 +117,16 @@ def main() -> None:
     def check(trial, frame, grasp):
         if grasp is None:
             return
-        meshes = true_meshes(frame, models)
+        meshes, (located, regions) = true_meshes(frame, models), regions_of(frame)
         if trial.reason not in NEVER_REACHED:  # the hand moved in
             executed.append({"scene": trial.scene, "attempt": trial.attempt, "aimed_at": trial.aimed_at, "held": trial.success,
                              "quality": grasp.quality, "true_quality": label(meshes, grasp.pose, rng),
-                             "completed_quality": label(completed_meshes(planner, frame), grasp.pose, rng) if completes else None,
+                             "completed_quality": label(completed_meshes(planner, frame, located, regions), grasp.pose, rng)
+                             if completes else None,
                              "middle_extent_m": middle.get(trial.aimed_at, float("nan"))})
         if trial.success:
             return
-        shares = region_shares(frame, grasp.object_id, meshes)
+        shares = region_shares(located, regions, grasp.object_id, meshes)
         row = {"scene": trial.scene, "attempt": trial.attempt, "reason": trial.reason, "aimed_at": trial.aimed_at,
                "quality": grasp.quality, "rating": "rated >= MIN_QUALITY" if grasp.quality >= MIN_QUALITY else "rated < MIN_QUALITY",
                "merged": bool(len(shares) > 1 and shares[1] >= MERGED_SHARE), "shares": shares[:3].round(3).tolist(),

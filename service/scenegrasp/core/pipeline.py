@@ -132,8 +132,9 @@ class GraspPipeline:
     cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot
     base frame and the table is estimated). ``sample_order`` (ranking.SAMPLE_ORDERS): how the
     ranked grasps of stg and sag are reordered by their support across the Monte-Carlo samples,
-    or by the analytic label on the completed shapes ("label"); "mean": not at all. ``baseline_table_check``: the baseline drops grasps whose swept hand
-    enters the table plane (the paper's baseline, the default, checks reach alone)."""
+    or by the analytic label on the completed shapes ("label"); "mean": not at all.
+    ``baseline_table_check``: the baseline drops grasps whose swept hand enters the table plane
+    (the paper's baseline, the default, checks reach alone)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
                  completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
@@ -217,11 +218,13 @@ class GraspPipeline:
             diagnostics["candidates_per_view"][g.view] = diagnostics["candidates_per_view"].get(g.view, 0) + 1
         dropped: dict[str, list[Grasp]] = {}
         ranked = rank(grasps, scene, reach, max_grasps, centres=centres, dropped=dropped)
-        if method != "baseline" and self.sample_order == "label" and ranked:
-            ranked = order_by_samples(ranked, completed_label(ranked, scene, np.random.default_rng(seed)), "label")
-        elif method != "baseline" and self.sample_order != "mean" and ranked:
-            samples = {k: sample_meshes(completions[k], frame.camera_pose) for k in {g.object_id for g in ranked}}
-            ranked = order_by_samples(ranked, sample_support(ranked, meshes, samples), self.sample_order)
+        if method != "baseline" and self.sample_order != "mean" and ranked:
+            if self.sample_order == "label":
+                support = completed_label(ranked, scene, np.random.default_rng(seed))
+            else:
+                samples = {k: sample_meshes(completions[k], frame.camera_pose) for k in {g.object_id for g in ranked}}
+                support = sample_support(ranked, meshes, samples)
+            ranked = order_by_samples(ranked, support, self.sample_order)
         diagnostics["dropped_collision_count"], diagnostics["dropped_reach_count"] = len(dropped["collision"]), len(dropped["reach"])
         clock.lap("rank")
         if seen:

@@ -289,10 +289,11 @@ def sample_support(grasps: list[Grasp], meshes: dict[int, object], samples: dict
 
 def completed_label(grasps: list[Grasp], scene, rng: np.random.Generator) -> np.ndarray:
     """(G,) the analytic label (grasping/analytic.label, the grasp network's training label) of
-    each grasp on ``scene`` (SceneGeometry: the completed meshes and the table)."""
-    from scenegrasp.core.grasping.analytic import label
+    ranked ``grasps`` on ``scene`` (SceneGeometry: the completed meshes and the table). Ranking
+    already kept only grasps collision-free on that scene, so their label is the robust quality."""
+    from scenegrasp.core.grasping.analytic import LABEL_SAMPLES, robust_quality
 
-    return label(scene, np.array([g.pose for g in grasps]), rng)[0]
+    return robust_quality(scene, np.array([g.pose for g in grasps]), rng, LABEL_SAMPLES)
 
 
 def check_sample_order(order: str) -> None:
