@@ -4,11 +4,10 @@
 The planner (STG) asks the top-view network about a rendering of the completed scene, but the
 network was trained on renderings of true meshes. For each object of a set (default: val), the
 datagen's own views are made again (gqcnn_data.labelled_views: same stable poses, top cameras,
-candidates and true labels, for ``--seed``). Each object is also seen from an input camera (45 deg
-above the table, 0.7 m, a random azimuth; an open3d ray cast of the true mesh and the table with
-the paper's noise, KINECT intrinsics), its points above the table are completed by the shipped
-completion network, and the completed mesh is rendered from the same top camera with the same
-noise model. Every candidate then has two crops at the same pixel and depth: from the true
+candidates and true labels, for ``--seed``). Each object is also seen from an input camera 45 deg
+above the table (gqcnn_data.completed_mesh: the object's points over the table margin in a noisy
+ray cast), completed by the shipped completion network, and the completed mesh is rendered from
+the same top camera with the same noise model. Every candidate then has two crops at the same pixel and depth: from the true
 rendering and from the completed one; and two labels: the true one (the datagen's) and the
 analytic label on the completed mesh.
 
@@ -36,30 +35,16 @@ import json
 import numpy as np
 from tqdm import tqdm
 
-from scenegrasp.core.camera import KINECT, backproject_valid, raycast_depth
+from scenegrasp.core.camera import raycast_depth
 from scenegrasp.core.completion.complete import ShapeCompleter
-from scenegrasp.core.geometry import camera_on_sphere, transform_points
 from scenegrasp.core.grasping import analytic, fcgqcnn
 from scenegrasp.core.grasping.image_grasps import extract_crops
 from scenegrasp.core.noise import paper_noise
-from scenegrasp.core.perception import MIN_REGION_POINTS, TABLE_MARGIN
 from scenegrasp.sim.objects import object_names
-from scenegrasp.training.gqcnn_data import DatagenConfig, label_view, labelled_views, view_intrinsics
+from scenegrasp.training.gqcnn_data import DatagenConfig, completed_mesh, label_view, labelled_views, view_intrinsics
 from scenegrasp.training.gqcnn_train import classification_metrics, predict
 
-INPUT_DISTANCE, INPUT_ELEVATION = 0.7, np.deg2rad(45.0)  # m, rad: the camera the object is completed from
-
-
-def completed_mesh(mesh, completer: ShapeCompleter, rng: np.random.Generator):
-    """The shipped completion of ``mesh`` (world, on z = 0) seen from a random input camera; None if empty."""
-    pose = camera_on_sphere(mesh.centroid, INPUT_DISTANCE, INPUT_ELEVATION, rng.uniform(0, 2 * np.pi))
-    clean, _ = raycast_depth(analytic.SceneGeometry([mesh], cast_table=True).raycaster, pose, KINECT)
-    points, _ = backproject_valid(paper_noise(clean, rng), KINECT)
-    points = transform_points(pose, points)
-    points = points[points[:, 2] > TABLE_MARGIN]  # the object's points, as perception keeps them
-    if len(points) < MIN_REGION_POINTS:
-        return None
-    return completer.complete([points], pose, seed=0)[0].mesh
+INPUT_ELEVATION = np.deg2rad(45.0)  # rad: the camera the object is completed from
 
 
 def compare_view(view: dict, mesh, completed, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -94,7 +79,7 @@ def main() -> None:
     parts, own, best = [], [], {"true crops": [], "completed crops": [], "completed view's own candidates": []}
     for shard in tqdm(range(config.n_shards), desc="completed views", unit="shard"):
         for _, mesh, view, _ in labelled_views(config, shard):
-            completed = completed_mesh(mesh, completer, rng)
+            completed = completed_mesh(mesh, completer, rng, INPUT_ELEVATION)
             if completed is None:
                 continue
             both = compare_view(view, mesh, completed, rng)

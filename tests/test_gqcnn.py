@@ -133,6 +133,28 @@ def test_a_view_labelled_on_another_mesh_takes_its_labels_from_that_mesh():
     assert np.array_equal(away["crops"], usual["crops"]) and not away["positive"].any()
 
 
+def test_completed_views_show_the_completion_where_the_object_stands():
+    """``completed`` views: the shape completed from an input view lies over the object (its
+    footprint within 2 cm of the box's, from 45 and from 90 deg: a wrong camera or world transform,
+    or table points let into the completion, put it elsewhere), the caller's torch threads are left
+    as they were, and a completed shard repeats."""
+    from scenegrasp.core.completion.complete import ShapeCompleter
+
+    box = trimesh.creation.box(extents=(0.06, 0.09, 0.12))
+    box.apply_translation([0.1, -0.05, 0.06])
+    completer, threads = ShapeCompleter(), torch.get_num_threads()
+    for seed, deg in enumerate((45.0, 90.0, 90.0, 90.0)):
+        completed = gqcnn_data.completed_mesh(box, completer, np.random.default_rng(seed), np.deg2rad(deg))
+        assert completed is not None and np.all(np.abs(completed.bounds[:, :2] - box.bounds[:, :2]) < 0.02), (seed, deg)
+    assert torch.get_num_threads() == threads
+    with pytest.raises(ValueError, match="views 'side'"):
+        gqcnn_data.DatagenConfig(objects=["primitive_0001"], views="side")
+    config = _config(["primitive_0001"], views="completed")
+    shard = gqcnn_data.make_shard(config, 0)
+    assert len(shard["quality"]) > 0
+    assert np.array_equal(gqcnn_data.make_shard(config, 0)["crops"], shard["crops"])
+
+
 def test_a_view_says_where_its_crops_are_so_another_rendering_can_be_cropped_alike():
     """label_view's rows, cols and camera_pose locate its crops: the same crops of a clean rendering
     of the same mesh differ from the view's noisy ones by the noise alone (a few mm), and crops

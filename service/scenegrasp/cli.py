@@ -434,7 +434,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("datagen", help="synthesize training data for a network")
     p.add_argument("network", choices=["gqcnn", "completion"])
     p.add_argument("--objects", default="train", help="object SPEC (train objects only: docs/objects.md)")
-    p.add_argument("--views", default="top", choices=["top", "all"], help="near-top views or the whole upper hemisphere")
+    p.add_argument("--views", default="top", choices=["top", "all", "completed"],
+                   help="gqcnn: near-top views, the whole upper hemisphere, or near-top views of the shape completed from an input view")
     p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 30)")
     p.add_argument("--framing", default="observed", choices=FRAMINGS,
                    help="completion: the grid's box holds the observed points, or them and their drop onto the table")
@@ -467,7 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("network", choices=["gqcnn", "completion"])
     p.add_argument("--objects", required=True, help="object SPEC")
     p.add_argument("--model", default="top", help="shipped model name or .pt path (gqcnn: top, all; completion: completion)")
-    p.add_argument("--views", default=None, choices=["top", "all"], help="view distribution (default: the model's own)")
+    p.add_argument("--views", default=None, choices=["top", "all", "completed"], help="gqcnn: view distribution (default: the model's own)")
     p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 10)")
     p.add_argument("--samples", type=int, default=10, help="completion: Monte-Carlo dropout samples")
     p.add_argument("--seed", type=int, default=1)

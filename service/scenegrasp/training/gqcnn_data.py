@@ -3,7 +3,11 @@
 For each object (train objects only, docs/objects.md) in a stable pose at a random yaw on the table,
 a few cameras look at it: ``top`` views within TOP_TILT of straight down (Dex-Net's setting,
 the paper's network), or ``all`` views from anywhere on the upper hemisphere down to
-MIN_ELEVATION (below the 26.6 deg of the dodecahedron's side faces). Each view is ray cast
+MIN_ELEVATION (below the 26.6 deg of the dodecahedron's side faces), or ``completed`` views: top
+views of what STG shows the network, the object's shape completed by the shipped completion
+network from an input camera (completed_mesh: INPUT_DISTANCE away at one of the paper's single-
+object angles, a random azimuth), with candidates made on the completed shape and labels from the
+true object (label_view's ``truth``). Each view is ray cast
 (open3d) straight into a metric image (PIXEL_SIZE at the object's distance, so nothing is
 resampled) and gets the paper's noise (Gamma multiplicative + GP additive).
 
@@ -27,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegrasp.core.camera import raycast_depth
-from scenegrasp.core.geometry import camera_on_sphere, make_pose, rotation_z
+from scenegrasp.core.camera import KINECT, backproject_valid, raycast_depth
+from scenegrasp.core.geometry import camera_on_sphere, make_pose, rotation_z, transform_points
 from scenegrasp.core.grasping import analytic
 from scenegrasp.core.grasping.image_grasps import (
     CENTRE,
@@ -42,7 +46,9 @@ from scenegrasp.core.grasping.image_grasps import (
     project_grasps,
 )
 from scenegrasp.core.noise import paper_noise
+from scenegrasp.core.perception import MIN_REGION_POINTS, TABLE_MARGIN
 from scenegrasp.sim.objects import load_any
+from scenegrasp.sim.scenes import PAPER_SINGLE_ANGLES_DEG
 from scenegrasp.sim.world import random_stable_rotation, resting_height
 from scenegrasp.training import shards
 
@@ -56,6 +62,8 @@ SHARD_OBJECTS = 8
 SHARD_KEYS = ("crops", "quality", "bins", "depths", "positive", "clear_of_table", "object")  # per grasp, in every shard
 RANDOM_DEPTH = (-0.01, 0.04)  # m, random candidates' TCP depth past the surface seen at their pixel
 ANTIPODAL_DEPTH = (-0.01, 0.02)  # m, antipodal candidates' TCP depth past the contact midpoint
+INPUT_DISTANCE = 0.7  # m, ``completed`` views: the input camera to the object's centroid
+VIEW_KINDS = ("top", "all", "completed")
 
 
 @dataclass(frozen=True)
@@ -63,11 +71,15 @@ class DatagenConfig:
     """What a dataset is made of; stored in manifest.json and checked when resuming."""
 
     objects: list[str]
-    views: str = "top"  # top | all
+    views: str = "top"  # one of VIEW_KINDS
     views_per_object: int = 6
     antipodal_points: int = 400
     random_candidates: int = 100
     seed: int = 0
+
+    def __post_init__(self):
+        if self.views not in VIEW_KINDS:
+            raise ValueError(f"views {self.views!r} is not one of {', '.join(VIEW_KINDS)}")
 
     @property
     def n_shards(self) -> int:
@@ -75,7 +87,7 @@ class DatagenConfig:
 
 
 def _camera_pose(target: np.ndarray, views: str, rng: np.random.Generator) -> np.ndarray:
-    low = np.pi / 2 - TOP_TILT if views == "top" else MIN_ELEVATION
+    low = MIN_ELEVATION if views == "all" else np.pi / 2 - TOP_TILT
     elevation = rng.uniform(low, np.pi / 2 - 1e-3)
     return camera_on_sphere(target, rng.uniform(*DISTANCE), elevation, rng.uniform(0, 2 * np.pi))
 
@@ -85,11 +97,42 @@ def view_intrinsics(mesh, camera_pose: np.ndarray):
     return metric_intrinsics(float(np.linalg.norm(camera_pose[:3, 3] - mesh.centroid)), IMAGE, IMAGE)
 
 
+def completed_mesh(mesh, completer, rng: np.random.Generator, elevation: float | None = None):
+    """``mesh`` (world frame, resting on z = 0) completed by ``completer`` (a ShapeCompleter, run on
+    one thread) from what an input camera sees of it: INPUT_DISTANCE away at ``elevation`` rad
+    (None: one of PAPER_SINGLE_ANGLES_DEG, drawn from ``rng``), a random azimuth; an open3d ray
+    cast of the mesh and the table with the paper's noise, KINECT intrinsics. The points kept are
+    the object's pixels (the noise's one Gamma factor per image also lifts the table, by a few cm
+    at 0.7 m) that lie over TABLE_MARGIN above z = 0, as perception keeps them. Returns the
+    completed world-frame trimesh, or None when fewer than MIN_REGION_POINTS are left or the
+    completion is empty."""
+    import torch
+
+    if elevation is None:
+        elevation = np.deg2rad(rng.choice(PAPER_SINGLE_ANGLES_DEG))
+    pose = camera_on_sphere(mesh.centroid, INPUT_DISTANCE, elevation, rng.uniform(0, 2 * np.pi))
+    scene = analytic.SceneGeometry([mesh], cast_table=True)
+    clean, ids = raycast_depth(scene.raycaster, pose, KINECT)
+    points, _ = backproject_valid(np.where(ids == scene.geometry_ids[0], paper_noise(clean, rng), 0.0), KINECT)
+    points = transform_points(pose, points)
+    points = points[points[:, 2] > TABLE_MARGIN]
+    if len(points) < MIN_REGION_POINTS:
+        return None
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # datagen runs shards in parallel processes, one core each
+    try:
+        completed = completer.complete([points], pose, seed=0)[0].mesh
+    finally:
+        torch.set_num_threads(threads)
+    return completed if completed is not None and len(completed.faces) else None
+
+
 def label_view(mesh, camera_pose: np.ndarray, rng: np.random.Generator, antipodal_points: int = 400,
                random_candidates: int = 100, truth=None) -> dict[str, np.ndarray]:
     """Labelled candidates of one view of ``mesh`` (world frame, resting on z = 0), labelled on
     ``truth`` (default: ``mesh``; given a completed ``mesh`` and its true object, the view and its
-    candidates are what a planner sees, the labels what the true object does).
+    candidates are what a planner sees, the labels what the true object does; the view's pixel size
+    is set at the distance of ``mesh``'s centroid, as a planner's is at what it sees).
 
     Returns arrays over G candidates: crops (G, CROP, CROP) float16 (depth minus grasp depth, m),
     quality (G,), bins (G,), depths (G,) m, ``positive`` (G,) bool, ``clear_of_table`` (G,) bool
@@ -144,9 +187,16 @@ def _shard_names(config: DatagenConfig, shard: int) -> list[str]:
 
 def labelled_views(config: DatagenConfig, shard: int):
     """Yield (k, mesh, view, keep) for every view of the objects of shard ``shard``, deterministic
-    for (seed, shard): k indexes the shard's objects, mesh is the posed object (world frame), view
-    is label_view's output and keep its balanced indices."""
+    for (seed, shard) (``completed`` views: on the same CPU kernels, since the completion's output
+    steers the rest): k indexes the shard's objects, mesh is the posed true object (world frame),
+    view is label_view's output (``completed`` views: of the object's completion, labelled on the
+    object; a view without a completion is left out) and keep its balanced indices."""
     rng = np.random.default_rng([config.seed, shard])
+    completer = None
+    if config.views == "completed":
+        from scenegrasp.core.completion.complete import ShapeCompleter
+
+        completer = ShapeCompleter()
     for k, name in enumerate(_shard_names(config, shard)):
         obj = load_any(name)
         if obj is None:
@@ -157,8 +207,12 @@ def labelled_views(config: DatagenConfig, shard: int):
             mesh = obj.mesh.copy()
             mesh.apply_transform(make_pose(rot, [0.0, 0.0, resting_height(obj, rot)]))
             target = mesh.centroid + rng.uniform(-0.02, 0.02, 3)
-            view = label_view(mesh, _camera_pose(target, config.views, rng), rng,
-                              config.antipodal_points, config.random_candidates)
+            camera_pose = _camera_pose(target, config.views, rng)
+            shown = mesh if completer is None else completed_mesh(mesh, completer, rng)
+            if shown is None:
+                continue
+            view = label_view(shown, camera_pose, rng, config.antipodal_points, config.random_candidates,
+                              truth=None if completer is None else mesh)
             yield k, mesh, view, balance(view, rng)
 
 
