@@ -167,6 +167,21 @@ def test_shipped_weights_reproduce_their_card():
     metrics = completion_train.fast_check("completion", c["objects"], c["seed"], c["views_per_object"], c["samples"])
     assert abs(metrics["network"]["iou"] - c["network_iou"]) < 0.01
     assert abs(metrics["network"]["chamfer_mm"] - c["network_chamfer_mm"]) < 0.2
+    counts = []
+    for breakdown in ("by_family", "by_elevation"):  # each a partition of the same views
+        groups = metrics[breakdown].values()
+        counts.append(sum(g["views"] for g in groups))
+        weighted = sum(g["views"] * g["network"]["chamfer_mm"] for g in groups) / counts[-1]
+        assert weighted == pytest.approx(metrics["network"]["chamfer_mm"])
+    assert 0 < counts[0] == counts[1] <= len(c["objects"].split(",")) * c["views_per_object"]
+
+
+def test_a_camera_looking_straight_down_is_at_90_deg_and_falls_in_the_top_band():
+    for elevation in (25.0, 45.0, 89.0):
+        pose = camera_on_sphere(np.zeros(3), 1.0, np.deg2rad(elevation), 0.3)
+        assert completion_train.elevation_deg(pose) == pytest.approx(elevation, abs=1e-6)
+    assert completion_train.elevation_band(90.0) == completion_train.elevation_band(81.0) == "80-90"
+    assert completion_train.elevation_band(20.0) == "20-40" and completion_train.family("shape_bowl_0005") == "shape_bowl"
 
 
 def test_model_cards_record_the_command_run_as_the_cli_or_its_module(monkeypatch):

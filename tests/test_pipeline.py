@@ -367,3 +367,28 @@ def test_the_stg_sag_planner_asks_sag_only_when_stg_has_no_grasp_worth_trying():
         expected = from_stg if stg_has_one or best(from_sag) <= best(from_stg) else from_sag
         assert [g.pose.tolist() for g in both.plan(frame)] == [g.pose.tolist() for g in expected]
     assert both.method == "stg"
+
+
+def test_the_true_shape_planner_grasps_the_true_mesh_whatever_the_camera_saw():
+    """stg-true plans on the frame's true mesh at its true pose, not on what the camera saw: two
+    cameras on one scene get the same grasps, each centred within the object's bounds; a frame
+    without the simulator's ground truth is refused by name."""
+    from dataclasses import replace
+
+    from scenegrasp.bench.planners import make_planner, true_meshes
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import capture, single_object_scene
+
+    world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
+    with DepthRenderer(world) as renderer:
+        frames = [capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng(0)) for angle in (30, 90)]
+    planner = make_planner("stg-true", [])
+    first, second = planner.plan(frames[0]), planner.plan(frames[1])
+    assert first and [g.pose.tolist() for g in first] == [g.pose.tolist() for g in second]
+    low, high = true_meshes(frames[0], {}, "test")[0].bounds
+    centres = np.array([g.pose[:3, 3] for g in first])
+    assert ((centres > low - 0.005) & (centres < high + 0.005)).all()
+    with pytest.raises(ValueError, match="gt_object_names"):
+        planner.plan(replace(frames[0], gt={}))

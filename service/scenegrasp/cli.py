@@ -340,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "clutter (6 objects)")
     p.add_argument("--max-queue", type=int, default=None, help="load: --max-queue of the server started here")
     p.add_argument("--workers", type=int, default=None, help="load: --workers of the server started here")
-    p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top, stg-sag")
+    p.add_argument("--planner", help="planner name(s), comma-separated: oracle, naive, fcgqcnn, stg, sag, sag-top, stg-sag, stg-true, sag-true")
     p.add_argument("--objects", help="object SPEC")
     p.add_argument("--angles", type=_floats, default=None,
                    help="camera angles, deg (single: default 30,45,90; clutter: one angle, default 45)")

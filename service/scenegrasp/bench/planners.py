@@ -16,6 +16,9 @@
   pipeline (pipeline.py), which ranks with the same centre-of-mass term on the completed
   meshes. All three keep only grasps the Panda can reach. ``stg-sag``: STG, with SAG asked on
   the same frame when STG has no grasp worth trying (FallbackPlanner; docs/bench/fallback).
+- ``stg-true`` and ``sag-true``: STG's and SAG's grasp stages on the true meshes at their true
+  poses in place of the completions (TrueShapePlanner): what a perfect completion would buy,
+  with the same views, noise, grasp network, checks and ranking. A reference, like the oracle.
 """
 
 from __future__ import annotations
@@ -28,8 +31,8 @@ from scenegrasp.core import hand
 from scenegrasp.core.frame import Frame
 from scenegrasp.core.grasping.analytic import plan_on_meshes
 from scenegrasp.core.grasping.grasp import Grasp, top_down_pose
-from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass
-from scenegrasp.core.perception import locate, segment
+from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass, rank
+from scenegrasp.core.perception import TABLE_MARGIN, locate, segment
 from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel, load_by_name
 from scenegrasp_client.motion import MIN_QUALITY
@@ -52,29 +55,29 @@ class OraclePlanner:
         self._rng = np.random.default_rng(seed)
         self.n_points = n_points
 
-    def _object(self, name: str) -> ObjectModel:
-        if name not in self._objects:
-            self._objects[name] = load_by_name(name)
-        return self._objects[name]
-
     def plan(self, frame: Frame) -> list[Grasp]:
-        names, poses = frame.gt.get("object_names"), frame.gt.get("object_poses")
-        if names is None or poses is None:
-            raise ValueError("the oracle needs a simulated frame with gt_object_names and gt_object_poses")
-        if frame.cell is not None and frame.cell is not SIM_CELL:
-            raise ValueError("the oracle plans on the true meshes in the simulator's own frame: use --world-frame sim")
-        ids = frame.gt.get("object_ids", np.arange(len(names)))
-        meshes = []
-        for name, pose in zip(names, poses):
-            mesh = self._object(str(name)).mesh.copy()
-            mesh.apply_transform(pose)
-            meshes.append(mesh)
+        meshes = true_meshes(frame, self._objects, self.name)
+        ids = frame.gt.get("object_ids", np.arange(len(meshes)))
         grasps = plan_on_meshes(meshes, self._rng, n_points=self.n_points)
         com_distance = np.linalg.norm(centres_of_mass(meshes)[grasps.object_ids] - grasps.poses[:, :3, 3], axis=1)
         score = grasps.quality - COM_WEIGHT * com_distance
         order = [g for g in np.argsort(-score, kind="stable") if grasps.quality[g] > 0]
         return [Grasp(grasps.poses[g], float(grasps.widths[g]), float(grasps.quality[g]),
                       int(ids[grasps.object_ids[g]]), "oracle", float(score[g])) for g in order[:50]]
+
+
+def true_meshes(frame: Frame, models: dict[str, ObjectModel], planner: str) -> list:
+    """The true meshes (trimesh) of a simulated ``frame``'s objects at their true poses, in the
+    simulator's frame; ``models``: object models by name, those missing loaded into it."""
+    names, poses = frame.gt.get("object_names"), frame.gt.get("object_poses")
+    if names is None or poses is None:
+        raise ValueError(f"{planner} needs a simulated frame with gt_object_names and gt_object_poses")
+    if frame.cell is not None and frame.cell is not SIM_CELL:
+        raise ValueError(f"{planner} plans on the true meshes in the simulator's own frame: use --world-frame sim")
+    for name in map(str, names):
+        if name not in models:
+            models[name] = load_by_name(name)
+    return [models[str(name)].mesh.copy().apply_transform(pose) for name, pose in zip(names, poses)]
 
 
 class NaivePlanner:
@@ -84,7 +87,7 @@ class NaivePlanner:
     def plan(self, frame: Frame) -> list[Grasp]:
         located = locate(frame, frame.cell or SIM_CELL)
         points, out = located.points, []
-        for rank, region in enumerate(segment(points, frame.camera_pose[:3, 3])):
+        for k, region in enumerate(segment(points, frame.camera_pose[:3, 3])):
             pts = points[region]
             xy = pts[:, :2] - pts[:, :2].mean(axis=0)
             _, evecs = np.linalg.eigh(np.cov(xy.T))
@@ -94,7 +97,7 @@ class NaivePlanner:
             z = max(top - self.GRASP_BELOW_TOP, hand.FINGERTIP_BEYOND_TCP + 0.004)  # fingertips clear the table
             centre = np.r_[pts[:, :2].mean(axis=0), z]
             out.append(Grasp(located.cell_pose @ top_down_pose(centre, minor), float(min(extent, hand.MAX_OPENING)),
-                             1.0 / (rank + 1), -1, "naive"))
+                             1.0 / (k + 1), -1, "naive"))
         return out
 
 
@@ -141,6 +144,37 @@ class FallbackPlanner(PipelinePlanner):
         return first
 
 
+class TrueShapePlanner(PipelinePlanner):
+    """``stg-true`` / ``sag-true``: the pipeline's grasp stages (views with the paper's noise, the
+    grasp network, collision and reach checks, ranking with the centre-of-mass term) on the true
+    meshes at their true poses instead of perception's regions and their completions: the
+    ceiling a better completion could reach with the same grasp network. As perception, it sees
+    the objects with a part above TABLE_MARGIN inside the workspace, and none left says so."""
+
+    def __init__(self, name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options):
+        super().__init__(name, name.removesuffix("-true"), seed=seed, **pipeline_options)
+        self._objects = {o.name: o for o in objects}
+
+    def plan(self, frame: Frame) -> list[Grasp]:
+        from scenegrasp.core.pipeline import StageClock
+
+        workspace = SIM_CELL.box()
+        seen = [m for m in true_meshes(frame, self._objects, self.name)
+                if workspace.contains(m.vertices[m.vertices[:, 2] > TABLE_MARGIN]).any()]
+        if not seen:
+            self.empty_stage = "segment"  # as perception, once nothing is left on the table in the workspace
+            return []
+        meshes = dict(enumerate(seen, start=1))
+        scene, grasps, _ = self.pipeline.grasp_scene(meshes, self.method, self.sag_network, self.seed, StageClock())
+        reach = self.pipeline.arm(SIM_CELL.robot).at(SIM_CELL.robot_base)
+        centres = dict(zip(meshes, centres_of_mass(list(meshes.values()))))
+        dropped: dict[str, list[Grasp]] = {}
+        ranked = rank(grasps, scene, reach, 20, centres=centres, dropped=dropped)
+        self.empty_stage = ("" if ranked else "grasp" if not grasps else
+                            "collision" if len(dropped["collision"]) == len(grasps) else "reach")
+        return ranked
+
+
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options) -> Planner:
     """The benchmark planner ``name``; ``pipeline_options`` go to the pipeline's planners
     (GraspPipeline: precision, mc_samples, sample_order, baseline_table_check)."""
@@ -154,6 +188,9 @@ def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipelin
         return PipelinePlanner(name, "stg", seed=seed, **pipeline_options)
     if name == "stg-sag":
         return FallbackPlanner(seed=seed, **pipeline_options)
+    if name in ("stg-true", "sag-true"):
+        return TrueShapePlanner(name, objects, seed, **pipeline_options)
     if name in ("sag", "sag-top"):
         return PipelinePlanner(name, "sag", "all" if name == "sag" else "top", seed=seed, **pipeline_options)
-    raise ValueError(f"unknown planner {name!r}: use oracle, naive, fcgqcnn, stg, sag (grasp network 'all'), sag-top or stg-sag")
+    raise ValueError(f"unknown planner {name!r}: use oracle, naive, fcgqcnn, stg, sag (grasp network 'all'), sag-top, stg-sag, "
+                     "stg-true or sag-true")

@@ -192,7 +192,7 @@ class GraspPipeline:
         seen = Seen(located, cell, regions) if debug else None
         if not regions:
             return self._result([], [], clock, diagnostics, located.cell_pose, "table" if not len(points) else "segment", seen)
-        reach = self._arm(cell.robot).at(to_cell @ cell.robot_base) if self.check_reach else None
+        reach = self.arm(cell.robot).at(to_cell @ cell.robot_base) if self.check_reach else None
         if method == "baseline":
             objects = [_found(k + 1, points[r], located.cell_pose) for k, r in enumerate(regions)]
             grasps = self._grasp_input_view(frame, pixels, regions)
@@ -208,7 +208,7 @@ class GraspPipeline:
                 seen.completions, seen.camera_pose = completions, frame.camera_pose
             if not meshes:
                 return self._result([], objects, clock, diagnostics, located.cell_pose, "complete", seen)
-            scene, grasps, views = self._grasp_completed_scene(meshes, method, sag_network, seed, clock)
+            scene, grasps, views = self.grasp_scene(meshes, method, sag_network, seed, clock)
             if seen:
                 seen.views = views
             kept = sorted(meshes)
@@ -232,7 +232,8 @@ class GraspPipeline:
         empty = "" if ranked else "grasp" if not grasps else "collision" if len(dropped["collision"]) == len(grasps) else "reach"
         return self._result(ranked, objects, clock, diagnostics, located.cell_pose, empty, seen)
 
-    def _arm(self, robot: str) -> ArmReach:
+    def arm(self, robot: str) -> ArmReach:
+        """The reach of ``robot``'s arm (ranking.ArmReach), built once."""
         if robot not in self._arms:
             self._arms[robot] = ArmReach(robot)
         return self._arms[robot]
@@ -253,9 +254,10 @@ class GraspPipeline:
         completed = self.completer.complete([points[r] for r in regions], camera_pose, seed=seed)
         return {k + 1: c for k, c in enumerate(completed) if c.mesh is not None}
 
-    def _grasp_completed_scene(self, meshes: dict, method: str, sag_network: str, seed: int,
+    def grasp_scene(self, meshes: dict, method: str, sag_network: str, seed: int,
                                clock: StageClock) -> tuple[SceneGeometry, list[Grasp], list]:
-        """The estimated scene (completed meshes and the table), its views (stg: top; sag: the
+        """The scene of ``meshes`` (the completed ones; the benchmark's true-shape reference passes the
+        true ones) and the table, its views (stg: top; sag: the
         dodecahedron's upper half) with the paper's noise, the grasp network's grasps on each (their
         object ids those of ``meshes``), and the views."""
         kept = sorted(meshes)

@@ -37,6 +37,7 @@ from scenegrasp.training.completion_data import CompletionDataConfig, framing_of
 from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 CHAMFER_SAMPLES = 2000
+ELEVATION_BANDS_DEG = (20, 40, 60, 80, 90)  # the breakdown's camera elevation bands (the data's 20-90 deg)
 
 
 @dataclass(frozen=True)
@@ -194,10 +195,39 @@ def _surface(mesh: trimesh.Trimesh | None, rng: np.random.Generator) -> np.ndarr
     return trimesh.sample.sample_surface(mesh, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0]
 
 
+def family(name: str) -> str:
+    """An object's family: its name less the trailing index (random, primitive, shape_bowl, ...)."""
+    return name.rsplit("_", 1)[0]
+
+
+def elevation_deg(camera_pose: np.ndarray) -> float:
+    """The elevation of a camera's optical axis below the horizontal, degrees (90: straight down)."""
+    return float(np.degrees(np.arcsin(np.clip(-camera_pose[2, 2], -1.0, 1.0))))
+
+
+def elevation_band(elevation: float) -> str:
+    """The ELEVATION_BANDS_DEG band of ``elevation`` (degrees), e.g. "40-60"."""
+    edges = ELEVATION_BANDS_DEG
+    k = int(np.clip(np.searchsorted(edges, elevation, side="right") - 1, 0, len(edges) - 2))
+    return f"{edges[k]}-{edges[k + 1]}"
+
+
+def _breakdown(views: list[dict], key: str) -> dict:
+    """Mean IoU and Chamfer of each method over the views grouped by ``key`` (family or band), and
+    the number of views in each group."""
+    groups: dict[str, list[dict]] = {}
+    for v in views:
+        groups.setdefault(v[key], []).append(v)
+    return {g: {"views": len(rows), **{m: {metric: float(np.nanmean([r[m][metric] for r in rows]))
+                                           for metric in ("iou", "chamfer_mm")} for m in rows[0]["methods"]}}
+            for g, rows in sorted(groups.items())}
+
+
 def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir: Path, samples: int,
            workers: int) -> tuple[dict, dict, list, dict]:
-    """Synthesize ``config`` into ``data_dir`` and score every view: (metrics by method, per-object
-    metrics by object and method, example grids for the PNG, datagen summary)."""
+    """Synthesize ``config`` into ``data_dir`` and score every view: (metrics by method, with
+    ``by_family`` and ``by_elevation`` breakdowns; per-object metrics by object and method; example
+    grids for the PNG; datagen summary)."""
     from scenegrasp.sim.objects import load_any
 
     summary = generate(config, data_dir, workers)
@@ -207,7 +237,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
     methods = ("network", "observed", "baseline")
     rows = {m: {"iou": [], "chamfer_mm": []} for m in methods}
     per_object: dict[str, dict] = {}
-    examples = []
+    examples, views = [], []
     for k, name in enumerate(tqdm(data["names"], desc="eval completion", unit="object")):
         sel = np.flatnonzero(data["object"] == k)
         obj = load_any(str(name)) if len(sel) else None
@@ -228,11 +258,14 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             observed_points = centres_world[observed.ravel()]
             hull = hull_to_table(observed_points)
             hull_grid = (Delaunay(hull.vertices).find_simplex(centres_world) >= 0).reshape(observed.shape)
+            view = {"family": family(str(name)), "elevation": elevation_band(elevation_deg(cam)), "methods": methods}
             for method, grid_pred, surface in (("network", pred, _surface(occupancy_mesh(mean, framing, cam), rng)),
                                                ("observed", observed, observed_points),
                                                ("baseline", hull_grid, _surface(hull, rng))):
-                stats[method]["iou"].append(float(iou(grid_pred[None], target[None])[0]))
-                stats[method]["chamfer_mm"].append(chamfer_mm(surface, gt))
+                view[method] = {"iou": float(iou(grid_pred[None], target[None])[0]), "chamfer_mm": chamfer_mm(surface, gt)}
+                for metric in ("iou", "chamfer_mm"):
+                    stats[method][metric].append(view[method][metric])
+            views.append(view)
             if len(examples) < 6 and i == sel[0]:
                 examples.append((str(name), observed, pred, target))
         per_object[str(name)] = {m: {key: float(np.nanmean(v)) for key, v in s.items()} for m, s in stats.items()}
@@ -240,6 +273,8 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             for key in rows[m]:
                 rows[m][key] += stats[m][key]
     metrics = {m: {key: float(np.nanmean(v)) if v else float("nan") for key, v in r.items()} for m, r in rows.items()}
+    if views:
+        metrics |= {"by_family": _breakdown(views, "family"), "by_elevation": _breakdown(views, "elevation")}
     return metrics, per_object, examples, summary
 
 
