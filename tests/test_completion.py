@@ -167,19 +167,26 @@ def test_shipped_weights_reproduce_their_card():
     metrics = completion_train.fast_check("completion", c["objects"], c["seed"], c["views_per_object"], c["samples"])
     assert abs(metrics["network"]["iou"] - c["network_iou"]) < 0.01
     assert abs(metrics["network"]["chamfer_mm"] - c["network_chamfer_mm"]) < 0.2
-    counts = []
-    for breakdown in ("by_family", "by_elevation"):  # each a partition of the same views
-        groups = metrics[breakdown].values()
-        counts.append(sum(g["views"] for g in groups))
-        weighted = sum(g["views"] * g["network"]["chamfer_mm"] for g in groups) / counts[-1]
-        assert weighted == pytest.approx(metrics["network"]["chamfer_mm"])
-    assert 0 < counts[0] == counts[1] <= len(c["objects"].split(",")) * c["views_per_object"]
+    assert set(metrics["by_elevation"]) <= {completion_train.elevation_band(e) for e in (20, 40, 60, 80, 90)}
+
+
+def test_breakdowns_group_the_views_and_skip_a_missing_distance():
+    def view(family, band, chamfer):
+        return {"family": family, "elevation": band, "methods": ("network",), "network": {"iou": 0.5, "chamfer_mm": chamfer}}
+
+    views = [view("shape_box", "20-40", 2.0), view("shape_box", "80-90", 4.0), view("random", "80-90", float("nan"))]
+    by_family = completion_train._breakdown(views, "family")
+    assert by_family["shape_box"]["network"]["chamfer_mm"] == 3.0 and by_family["shape_box"]["views"] == 2
+    assert by_family["random"]["views"] == 1 and np.isnan(by_family["random"]["network"]["chamfer_mm"])
+    assert completion_train._breakdown(views, "elevation")["80-90"]["network"]["chamfer_mm"] == 4.0
 
 
 def test_a_camera_looking_straight_down_is_at_90_deg_and_falls_in_the_top_band():
     for elevation in (25.0, 45.0, 89.0):
         pose = camera_on_sphere(np.zeros(3), 1.0, np.deg2rad(elevation), 0.3)
         assert completion_train.elevation_deg(pose) == pytest.approx(elevation, abs=1e-6)
+    down = np.diag([1.0, -1.0, -1.0, 1.0])  # optical axis (z column) along -z
+    assert completion_train.elevation_deg(down) == pytest.approx(90.0)
     assert completion_train.elevation_band(90.0) == completion_train.elevation_band(81.0) == "80-90"
     assert completion_train.elevation_band(20.0) == "20-40" and completion_train.family("shape_bowl_0005") == "shape_bowl"
 

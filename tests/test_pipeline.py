@@ -392,3 +392,43 @@ def test_the_true_shape_planner_grasps_the_true_mesh_whatever_the_camera_saw():
     assert ((centres > low - 0.005) & (centres < high + 0.005)).all()
     with pytest.raises(ValueError, match="gt_object_names"):
         planner.plan(replace(frames[0], gt={}))
+
+
+def test_mask_segmentation_takes_the_frames_instance_mask_and_asks_for_one(brick_30):
+    """segmentation "mask": one region per mask label with MIN_REGION_POINTS or more, largest
+    first, the background (0) and smaller labels left out; a frame without a mask is refused by
+    name, and an unknown segmentation when the pipeline is built."""
+    from dataclasses import replace
+
+    from scenegrasp.core.perception import MIN_REGION_POINTS, mask_regions
+    from scenegrasp.core.pipeline import GraspPipeline
+
+    segmask = np.zeros((4, 100), np.int32)
+    segmask[1, :MIN_REGION_POINTS] = 3
+    segmask[2, :] = 7
+    segmask[3, :MIN_REGION_POINTS - 1] = 5
+    pixels = np.argwhere(np.ones_like(segmask, bool))
+    regions = mask_regions(segmask, pixels)
+    assert [set(segmask[tuple(pixels[r].T)]) for r in regions] == [{7}, {3}]
+    assert [len(r) for r in regions] == [100, MIN_REGION_POINTS]
+
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.core.perception import locate
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import capture, clutter_scene
+
+    world = clutter_scene(load_objects("dev-clutter")[:6], 3, "box")
+    with DepthRenderer(world) as renderer:
+        frame = capture(world, renderer, real_camera_pose(45), KINECT, np.random.default_rng(0))
+    located = locate(frame, frame.cell)
+    labels, counts = np.unique(frame.segmask[tuple(located.pixels.T)], return_counts=True)
+    seen = {int(k) for k, n in zip(labels, counts) if k > 0 and n >= MIN_REGION_POINTS}
+    assert len(seen) >= 4  # a clutter scene, not one object
+    pipeline = GraspPipeline("cpu", segmentation="mask")
+    result = pipeline.plan(frame, "stg", seed=0)
+    assert len(result.objects) == len(seen) and result.grasps
+    with pytest.raises(ValueError, match="segmask"):
+        pipeline.plan(replace(brick_30, segmask=None), "stg")
+    with pytest.raises(ValueError, match="convexity, mask"):
+        GraspPipeline("cpu", segmentation="watershed")

@@ -132,7 +132,8 @@ def cmd_bench(args) -> int:
     meta = {"objects": args.objects, "seed": args.seed, "angles": args.angles, "orientations": args.orientations,
             "world_frame": args.world_frame, "camera": args.camera,
             "precision": resolve_precision(args.precision, "cpu"), "mc_samples": args.mc_samples,
-            "sample_order": args.sample_order, "baseline_table_check": args.baseline_table_check}  # the format the planners ran in
+            "sample_order": args.sample_order, "baseline_table_check": args.baseline_table_check,
+            "segmentation": args.segmentation}  # the format the planners ran in
     if kind == "clutter":
         sets = harness.clutter_sets(objects, args.scenes, args.seed, args.mode)
         meta.update(mode=args.mode, remember_failures=args.remember_failures, scenes=args.scenes, n_objects=len(sets[0]),
@@ -152,7 +153,8 @@ def cmd_bench(args) -> int:
 
     for name in planners:
         planner = make_planner(name, objects, args.seed, precision=args.precision, mc_samples=args.mc_samples,
-                               sample_order=args.sample_order, baseline_table_check=args.baseline_table_check)
+                               sample_order=args.sample_order, baseline_table_check=args.baseline_table_check,
+                               segmentation=args.segmentation)
         if kind == "single":
             trials = harness.run_single(planner, objects, args.angles, args.orientations, args.seed, on_view, args.world_frame, args.camera)
         else:
@@ -365,6 +367,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline-table-check", action="store_true",
                    help="single, clutter: the baseline (fcgqcnn) drops grasps whose swept hand enters the table plane "
                         "(default: reach alone, the paper's baseline)")
+    p.add_argument("--segmentation", default="convexity",
+                   help="single, clutter: the pipeline planners' regions: convexity (perception's segmentation) or mask "
+                        "(the simulator's true instance mask: what segmentation costs)")
     p.add_argument("--remember-failures", action="store_true",
                    help="clutter: each round tries grasps like one that failed earlier in it last, as the robot loop does "
                         "(scenegrasp_client.motion.FailedGrasps; default: no memory, the paper's and VGN's protocols)")

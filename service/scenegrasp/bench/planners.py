@@ -17,8 +17,9 @@
   meshes. All three keep only grasps the Panda can reach. ``stg-sag``: STG, with SAG asked on
   the same frame when STG has no grasp worth trying (FallbackPlanner; docs/bench/fallback).
 - ``stg-true`` and ``sag-true``: STG's and SAG's grasp stages on the true meshes at their true
-  poses in place of the completions (TrueShapePlanner): what a perfect completion would buy,
-  with the same views, noise, grasp network, checks and ranking. A reference, like the oracle.
+  poses in place of perception's regions and their completions (TrueShapePlanner): what a
+  perfect segmentation and completion would buy, with the same views, noise, grasp network,
+  checks and ranking. A reference, like the oracle, not a bound.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from scenegrasp.core.frame import Frame
 from scenegrasp.core.grasping.analytic import plan_on_meshes
 from scenegrasp.core.grasping.grasp import Grasp, top_down_pose
 from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass, rank
-from scenegrasp.core.perception import TABLE_MARGIN, locate, segment
+from scenegrasp.core.perception import locate, mask_regions, segment, touching_groups
 from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel, load_by_name
 from scenegrasp_client.motion import MIN_QUALITY
@@ -146,38 +147,45 @@ class FallbackPlanner(PipelinePlanner):
 
 class TrueShapePlanner(PipelinePlanner):
     """``stg-true`` / ``sag-true``: the pipeline's grasp stages (views with the paper's noise, the
-    grasp network, collision and reach checks, ranking with the centre-of-mass term) on the true
-    meshes at their true poses instead of perception's regions and their completions: the
-    ceiling a better completion could reach with the same grasp network. As perception, it sees
-    the objects with a part above TABLE_MARGIN inside the workspace, and none left says so."""
+    grasp network, collision and reach checks, ranking with the centre-of-mass terms) on the true
+    meshes at their true poses instead of perception's regions and their completions: a reference
+    for what a better completion could buy with the same grasp network (not a bound: the views'
+    noise and the network's choices differ). It sees the objects perception would with a perfect
+    segmentation: those with MIN_REGION_POINTS or more of the located points under their label
+    of the frame's true mask, grouped by touch as the pipeline groups regions. Its own
+    segmentation is always that mask, and it reorders by no samples (``sample_order`` "mean")."""
 
     def __init__(self, name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options):
+        if pipeline_options.get("sample_order", "mean") != "mean":
+            raise ValueError(f"{name} has no Monte-Carlo samples to order by: use --sample-order mean")
         super().__init__(name, name.removesuffix("-true"), seed=seed, **pipeline_options)
         self._objects = {o.name: o for o in objects}
 
     def plan(self, frame: Frame) -> list[Grasp]:
-        from scenegrasp.core.pipeline import StageClock
+        from scenegrasp.core.pipeline import StageClock, empty_stage
 
-        workspace = SIM_CELL.box()
-        seen = [m for m in true_meshes(frame, self._objects, self.name)
-                if workspace.contains(m.vertices[m.vertices[:, 2] > TABLE_MARGIN]).any()]
-        if not seen:
-            self.empty_stage = "segment"  # as perception, once nothing is left on the table in the workspace
+        everything = true_meshes(frame, self._objects, self.name)
+        located = locate(frame, frame.cell or SIM_CELL)
+        regions = mask_regions(frame.segmask, located.pixels)
+        if not regions:
+            self.empty_stage = "table" if not len(located.points) else "segment"
             return []
-        meshes = dict(enumerate(seen, start=1))
+        row = {int(i): k for k, i in enumerate(frame.gt.get("object_ids", range(len(everything))))}
+        labels = [int(frame.segmask[tuple(located.pixels[r[0]])]) for r in regions]  # label = object id + 1
+        meshes = {k + 1: everything[row[label - 1]] for k, label in enumerate(labels)}
         scene, grasps, _ = self.pipeline.grasp_scene(meshes, self.method, self.sag_network, self.seed, StageClock())
         reach = self.pipeline.arm(SIM_CELL.robot).at(SIM_CELL.robot_base)
-        centres = dict(zip(meshes, centres_of_mass(list(meshes.values()))))
+        groups = touching_groups(located.points, regions)
+        centres = dict(zip(meshes, centres_of_mass(list(meshes.values()), groups)))  # own and group's, (2, 3) each
         dropped: dict[str, list[Grasp]] = {}
         ranked = rank(grasps, scene, reach, 20, centres=centres, dropped=dropped)
-        self.empty_stage = ("" if ranked else "grasp" if not grasps else
-                            "collision" if len(dropped["collision"]) == len(grasps) else "reach")
+        self.empty_stage = empty_stage(ranked, grasps, dropped)
         return ranked
 
 
 def make_planner(name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options) -> Planner:
     """The benchmark planner ``name``; ``pipeline_options`` go to the pipeline's planners
-    (GraspPipeline: precision, mc_samples, sample_order, baseline_table_check)."""
+    (GraspPipeline: precision, mc_samples, sample_order, baseline_table_check, segmentation)."""
     if name == "oracle":
         return OraclePlanner(objects, seed)
     if name == "naive":

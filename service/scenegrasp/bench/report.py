@@ -113,7 +113,7 @@ def wilcoxon_tests(paired: dict[str, dict[str, float]]) -> list[dict]:
 
 
 OPTIONS_BEFORE_THEY_EXISTED = {"mc_samples": None, "sample_order": "mean", "baseline_table_check": False,
-                               "remember_failures": False}  # meta keys newer than some results files: what those files ran with
+                               "remember_failures": False, "segmentation": "convexity"}  # meta keys newer than some results files: what those files ran with
 
 
 def previous_trials(path: Path, kind: str, meta: dict, planners: list[str]) -> list[dict]:

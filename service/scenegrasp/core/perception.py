@@ -47,6 +47,7 @@ NORMAL_WEIGHT = 0.02  # m per unit of normal difference in the supervoxel distan
 CONCAVITY = 0.0  # concave connections stronger than this are cut (unitless: normal difference along the step)
 MIN_SEGMENT_POINTS = 200  # points; smaller segments join the neighbour they touch most (_absorb_small)
 MIN_REGION_POINTS = 60
+SEGMENTATIONS = ("convexity", "mask")  # the pipeline's regions: segment's, or the frame's instance mask (mask_regions)
 NESTED_FRACTION = 0.5
 
 
@@ -232,6 +233,15 @@ def touching_groups(points: np.ndarray, regions: list[np.ndarray]) -> np.ndarray
     pairs = voxel_label[cKDTree(centres).query_pairs(EDGE_RADIUS, output_type="ndarray")].reshape(-1, 2)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(regions),) * 2)
     return connected_components(graph, directed=False)[1]
+
+
+def mask_regions(segmask: np.ndarray, pixels: np.ndarray) -> list[np.ndarray]:
+    """Indices of each object's points from an instance mask instead of ``segment``: ``segmask``
+    (H, W) int, 0 the background, one label per object (the simulator's true mask); ``pixels``
+    (N, 2) the points' (row, column). Regions of MIN_REGION_POINTS or more, largest first."""
+    labels = segmask[pixels[:, 0], pixels[:, 1]]
+    regions = [np.flatnonzero(labels == k) for k in np.unique(labels) if k > 0]
+    return sorted((r for r in regions if len(r) >= MIN_REGION_POINTS), key=len, reverse=True)
 
 
 def segment(points: np.ndarray, viewpoint: np.ndarray) -> list[np.ndarray]:

@@ -41,7 +41,7 @@ from scenegrasp.core.grasping.ranking import (
     rank,
     sample_support,
 )
-from scenegrasp.core.perception import Located, locate, segment, touching_groups
+from scenegrasp.core.perception import SEGMENTATIONS, Located, locate, mask_regions, segment, touching_groups
 from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 from scenegrasp.core.views import render_views
 
@@ -134,12 +134,14 @@ class GraspPipeline:
     ranked grasps of stg and sag are reordered by their support across the Monte-Carlo samples,
     or by the analytic label on the completed shapes ("label"); "mean": not at all.
     ``baseline_table_check``: the baseline drops grasps whose swept hand enters the table plane
-    (the paper's baseline, the default, checks reach alone)."""
+    (the paper's baseline, the default, checks reach alone). ``segmentation``: "convexity"
+    (perception.segment, the default) or "mask": the regions are the frame's ``segmask`` labels
+    (the simulator's true mask: the benchmark's measure of what segmentation costs)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
                  completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
                  precision: str = DEFAULT_PRECISION, mc_samples: int | None = None, sample_order: str = "mean",
-                 baseline_table_check: bool = False):
+                 baseline_table_check: bool = False, segmentation: str = "convexity"):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
 
@@ -160,6 +162,9 @@ class GraspPipeline:
         check_sample_order(sample_order)  # an unknown order fails here, not in a plan
         self.sample_order = sample_order
         self.baseline_table_check = baseline_table_check
+        if segmentation not in SEGMENTATIONS:
+            raise ValueError(f"unknown segmentation {segmentation!r}: use one of {', '.join(SEGMENTATIONS)}")
+        self.segmentation = segmentation
         self._arms: dict[str, ArmReach] = {}
         self.model = {"gqcnn_top": top_model, "gqcnn_all": all_model if self.policies["all"] is not self.policies["top"] else top_model,
                       "completion": completion_model if self.completer is not None else "", "precision": self.precision}
@@ -186,7 +191,12 @@ class GraspPipeline:
                        "table": located.table.to_dict(), "object_count": 0, "candidates_per_view": {},
                        "dropped_collision_count": 0, "dropped_reach_count": 0, "empty_stage": ""}
         clock.lap("filter")
-        regions = segment(points, frame.camera_pose[:3, 3])
+        if self.segmentation == "mask":
+            if frame.segmask is None:
+                raise ValueError("segmentation 'mask' needs the frame's segmask (an instance mask the size of the depth image)")
+            regions = mask_regions(frame.segmask, pixels)
+        else:
+            regions = segment(points, frame.camera_pose[:3, 3])
         clock.lap("segment")
         diagnostics["object_count"] = len(regions)
         seen = Seen(located, cell, regions) if debug else None
@@ -229,8 +239,7 @@ class GraspPipeline:
         clock.lap("rank")
         if seen:
             seen.dropped = dropped
-        empty = "" if ranked else "grasp" if not grasps else "collision" if len(dropped["collision"]) == len(grasps) else "reach"
-        return self._result(ranked, objects, clock, diagnostics, located.cell_pose, empty, seen)
+        return self._result(ranked, objects, clock, diagnostics, located.cell_pose, empty_stage(ranked, grasps, dropped), seen)
 
     def arm(self, robot: str) -> ArmReach:
         """The reach of ``robot``'s arm (ranking.ArmReach), built once."""
@@ -255,11 +264,11 @@ class GraspPipeline:
         return {k + 1: c for k, c in enumerate(completed) if c.mesh is not None}
 
     def grasp_scene(self, meshes: dict, method: str, sag_network: str, seed: int,
-                               clock: StageClock) -> tuple[SceneGeometry, list[Grasp], list]:
-        """The scene of ``meshes`` (the completed ones; the benchmark's true-shape reference passes the
-        true ones) and the table, its views (stg: top; sag: the
-        dodecahedron's upper half) with the paper's noise, the grasp network's grasps on each (their
-        object ids those of ``meshes``), and the views."""
+                    clock: StageClock) -> tuple[SceneGeometry, list[Grasp], list]:
+        """The scene of ``meshes`` (the completed ones; the benchmark's true-shape reference passes
+        the true ones) and the table, its views (stg: top; sag: the dodecahedron's upper half) with
+        the paper's noise, the grasp network's grasps on each (their object ids those of
+        ``meshes``), and the views."""
         kept = sorted(meshes)
         scene = SceneGeometry([meshes[k] for k in kept], cast_table=True)
         views = render_views(scene, method, np.random.default_rng(seed))
@@ -290,6 +299,14 @@ class GraspPipeline:
                 result.diagnostics["debug_error"] = f"{type(exc).__name__}: {exc}"
             timings["debug"] = 1e3 * (time.perf_counter() - t0)
         return result
+
+
+def empty_stage(ranked: list[Grasp], grasps: list[Grasp], dropped: dict[str, list[Grasp]]) -> str:
+    """The stage that left no grasp ("" when ``ranked`` has some): none proposed ("grasp"), every
+    one colliding ("collision"), else out of reach; ``dropped`` as ranking.rank fills it."""
+    if ranked:
+        return ""
+    return "grasp" if not grasps else "collision" if len(dropped["collision"]) == len(grasps) else "reach"
 
 
 def _one_blas_thread() -> None:

@@ -33,11 +33,11 @@ from scenegrasp.core.completion import network
 from scenegrasp.core.completion.complete import occupancy_mesh
 from scenegrasp.core.completion.voxel import FRAMINGS, Framing
 from scenegrasp.core.geometry import transform_points
-from scenegrasp.training.completion_data import CompletionDataConfig, framing_of, generate, load_pairs, unpack
+from scenegrasp.training.completion_data import ELEVATION, CompletionDataConfig, framing_of, generate, load_pairs, unpack
 from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 CHAMFER_SAMPLES = 2000
-ELEVATION_BANDS_DEG = (20, 40, 60, 80, 90)  # the breakdown's camera elevation bands (the data's 20-90 deg)
+ELEVATION_BANDS_DEG = (round(np.degrees(ELEVATION[0])), 40, 60, 80, round(np.degrees(ELEVATION[1])))  # the breakdown's bands, deg
 
 
 @dataclass(frozen=True)
@@ -206,20 +206,27 @@ def elevation_deg(camera_pose: np.ndarray) -> float:
 
 
 def elevation_band(elevation: float) -> str:
-    """The ELEVATION_BANDS_DEG band of ``elevation`` (degrees), e.g. "40-60"."""
+    """The ELEVATION_BANDS_DEG band of ``elevation`` (degrees), e.g. "40-60". The camera aims
+    within 2 cm of the object, so its axis may lie a little outside the data's range: such
+    values fall into the end bands."""
     edges = ELEVATION_BANDS_DEG
     k = int(np.clip(np.searchsorted(edges, elevation, side="right") - 1, 0, len(edges) - 2))
     return f"{edges[k]}-{edges[k + 1]}"
 
 
 def _breakdown(views: list[dict], key: str) -> dict:
-    """Mean IoU and Chamfer of each method over the views grouped by ``key`` (family or band), and
-    the number of views in each group."""
+    """Mean IoU and Chamfer of each method over the views grouped by ``key`` (family or band),
+    views without a distance (NaN: an empty completion) skipped in the means, and the number of
+    views in each group."""
+    def mean(values: list[float]) -> float:
+        values = np.asarray(values, float)
+        return float(values[np.isfinite(values)].mean()) if np.isfinite(values).any() else float("nan")
+
     groups: dict[str, list[dict]] = {}
     for v in views:
         groups.setdefault(v[key], []).append(v)
-    return {g: {"views": len(rows), **{m: {metric: float(np.nanmean([r[m][metric] for r in rows]))
-                                           for metric in ("iou", "chamfer_mm")} for m in rows[0]["methods"]}}
+    return {g: {"views": len(rows), **{m: {metric: mean([r[m][metric] for r in rows]) for metric in ("iou", "chamfer_mm")}
+                                       for m in rows[0]["methods"]}}
             for g, rows in sorted(groups.items())}
 
 
