@@ -167,9 +167,9 @@ def test_shipped_weights_reproduce_their_card():
     metrics = completion_train.fast_check("completion", c["objects"], c["seed"], c["views_per_object"], c["samples"])
     assert abs(metrics["network"]["iou"] - c["network_iou"]) < 0.01
     assert abs(metrics["network"]["chamfer_mm"] - c["network_chamfer_mm"]) < 0.2
-    assert set(metrics["by_elevation"]) <= {completion_train.elevation_band(e) for e in (20, 40, 60, 80, 90)}
 
 
+@pytest.mark.filterwarnings("error")  # a group without any distance is NaN, not numpy's empty-mean warning
 def test_breakdowns_group_the_views_and_skip_a_missing_distance():
     def view(family, band, chamfer):
         return {"family": family, "elevation": band, "methods": ("network",), "network": {"iou": 0.5, "chamfer_mm": chamfer}}

@@ -427,8 +427,34 @@ def test_mask_segmentation_takes_the_frames_instance_mask_and_asks_for_one(brick
     assert len(seen) >= 4  # a clutter scene, not one object
     pipeline = GraspPipeline("cpu", segmentation="mask")
     result = pipeline.plan(frame, "stg", seed=0)
-    assert len(result.objects) == len(seen) and result.grasps
+    assert sorted(o.point_count for o in result.objects) == sorted(int(n) for k, n in zip(labels, counts) if int(k) in seen)
+    assert result.grasps
     with pytest.raises(ValueError, match="segmask"):
         pipeline.plan(replace(brick_30, segmask=None), "stg")
     with pytest.raises(ValueError, match="convexity, mask"):
         GraspPipeline("cpu", segmentation="watershed")
+
+
+def test_the_true_shape_planner_sees_the_objects_a_perfect_segmentation_would():
+    """In clutter, after an object is taken away, stg-true plans on the true mesh of each object
+    with enough located points under its mask label: each region's points lie on its mesh."""
+    import trimesh
+
+    from scenegrasp.bench.planners import make_planner
+    from scenegrasp.core.camera import KINECT
+    from scenegrasp.core.perception import MIN_REGION_POINTS
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import capture, clutter_scene
+
+    world = clutter_scene(load_objects("dev-clutter")[:6], 3, "box")
+    world.remove_object(1)  # the frame's object ids are no longer its rows
+    with DepthRenderer(world) as renderer:
+        frame = capture(world, renderer, real_camera_pose(45), KINECT, np.random.default_rng(0))
+    planner = make_planner("stg-true", [])
+    meshes, located, regions = planner.visible(frame)
+    assert len(meshes) == len(regions) >= 3 and all(len(r) >= MIN_REGION_POINTS for r in regions)
+    for k, region in enumerate(regions, start=1):
+        distance = np.abs(trimesh.proximity.signed_distance(meshes[k], located.points[region[:200]]))
+        assert np.median(distance) < 0.005, (k, np.median(distance))
+    assert planner.plan(frame)

@@ -33,7 +33,7 @@ from scenegrasp.core.frame import Frame
 from scenegrasp.core.grasping.analytic import plan_on_meshes
 from scenegrasp.core.grasping.grasp import Grasp, top_down_pose
 from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass, rank
-from scenegrasp.core.perception import locate, mask_regions, segment, touching_groups
+from scenegrasp.core.perception import Located, locate, mask_regions, segment, touching_groups
 from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel, load_by_name
 from scenegrasp_client.motion import MIN_QUALITY
@@ -153,7 +153,8 @@ class TrueShapePlanner(PipelinePlanner):
     noise and the network's choices differ). It sees the objects perception would with a perfect
     segmentation: those with MIN_REGION_POINTS or more of the located points under their label
     of the frame's true mask, grouped by touch as the pipeline groups regions. Its own
-    segmentation is always that mask, and it reorders by no samples (``sample_order`` "mean")."""
+    segmentation is always that mask, and it reorders by no samples (``sample_order`` "mean").
+    It plans in the simulator's frame, which is SIM_CELL's cell frame (table z = 0)."""
 
     def __init__(self, name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options):
         if pipeline_options.get("sample_order", "mean") != "mean":
@@ -161,18 +162,23 @@ class TrueShapePlanner(PipelinePlanner):
         super().__init__(name, name.removesuffix("-true"), seed=seed, **pipeline_options)
         self._objects = {o.name: o for o in objects}
 
-    def plan(self, frame: Frame) -> list[Grasp]:
-        from scenegrasp.core.pipeline import StageClock, empty_stage
-
+    def visible(self, frame: Frame) -> tuple[dict, Located, list[np.ndarray]]:
+        """The true meshes of the objects a perfect segmentation would find, by region id
+        (1-based), the located points and the regions (perception.mask_regions)."""
         everything = true_meshes(frame, self._objects, self.name)
         located = locate(frame, frame.cell or SIM_CELL)
         regions = mask_regions(frame.segmask, located.pixels)
+        row = {int(i): k for k, i in enumerate(frame.gt.get("object_ids", range(len(everything))))}
+        labels = [int(frame.segmask[tuple(located.pixels[r[0]])]) for r in regions]  # label = object id + 1
+        return {k + 1: everything[row[label - 1]] for k, label in enumerate(labels)}, located, regions
+
+    def plan(self, frame: Frame) -> list[Grasp]:
+        from scenegrasp.core.pipeline import StageClock, empty_stage
+
+        meshes, located, regions = self.visible(frame)
         if not regions:
             self.empty_stage = "table" if not len(located.points) else "segment"
             return []
-        row = {int(i): k for k, i in enumerate(frame.gt.get("object_ids", range(len(everything))))}
-        labels = [int(frame.segmask[tuple(located.pixels[r[0]])]) for r in regions]  # label = object id + 1
-        meshes = {k + 1: everything[row[label - 1]] for k, label in enumerate(labels)}
         scene, grasps, _ = self.pipeline.grasp_scene(meshes, self.method, self.sag_network, self.seed, StageClock())
         reach = self.pipeline.arm(SIM_CELL.robot).at(SIM_CELL.robot_base)
         groups = touching_groups(located.points, regions)

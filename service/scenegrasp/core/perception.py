@@ -239,6 +239,8 @@ def mask_regions(segmask: np.ndarray, pixels: np.ndarray) -> list[np.ndarray]:
     """Indices of each object's points from an instance mask instead of ``segment``: ``segmask``
     (H, W) int, 0 the background, one label per object (the simulator's true mask); ``pixels``
     (N, 2) the points' (row, column). Regions of MIN_REGION_POINTS or more, largest first."""
+    if segmask is None:
+        raise ValueError("segmentation 'mask' needs the frame's segmask (an instance mask the size of the depth image)")
     labels = segmask[pixels[:, 0], pixels[:, 1]]
     regions = [np.flatnonzero(labels == k) for k in np.unique(labels) if k > 0]
     return sorted((r for r in regions if len(r) >= MIN_REGION_POINTS), key=len, reverse=True)

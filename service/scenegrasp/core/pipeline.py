@@ -192,8 +192,6 @@ class GraspPipeline:
                        "dropped_collision_count": 0, "dropped_reach_count": 0, "empty_stage": ""}
         clock.lap("filter")
         if self.segmentation == "mask":
-            if frame.segmask is None:
-                raise ValueError("segmentation 'mask' needs the frame's segmask (an instance mask the size of the depth image)")
             regions = mask_regions(frame.segmask, pixels)
         else:
             regions = segment(points, frame.camera_pose[:3, 3])
