@@ -149,8 +149,8 @@ class TrueShapePlanner(PipelinePlanner):
     """``stg-true`` / ``sag-true``: the pipeline's grasp stages (views with the paper's noise, the
     grasp network, collision and reach checks, ranking with the centre-of-mass terms) on the true
     meshes at their true poses instead of perception's regions and their completions: a reference
-    for what a better completion could buy with the same grasp network (not a bound: the views'
-    noise and the network's choices differ). It sees the objects perception would with a perfect
+    for what a better segmentation and completion could buy with the same grasp network (not a
+    bound: the views' noise and the network's choices differ). It sees the objects perception would with a perfect
     segmentation: those with MIN_REGION_POINTS or more of the located points under their label
     of the frame's true mask, grouped by touch as the pipeline groups regions. Its own
     segmentation is always that mask, and it reorders by no samples (``sample_order`` "mean").
