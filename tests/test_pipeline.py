@@ -458,3 +458,29 @@ def test_the_true_shape_planner_sees_the_objects_a_perfect_segmentation_would():
         distance = np.abs(trimesh.proximity.signed_distance(meshes[k], located.points[region[:200]]))
         assert np.median(distance) < 0.005, (k, np.median(distance))
     assert planner.plan(frame)
+
+
+def test_clutter_completion_sees_each_object_alone_where_it_lay():
+    """scripts/clutter_completion.py: each object seen alone, at its clutter pose, shows about as
+    many points as in clutter or more, and the world is left as it was found."""
+    import importlib.util
+    from pathlib import Path
+
+    from scenegrasp.core.completion.complete import ShapeCompleter
+    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+    from scenegrasp.sim.objects import load_objects
+    from scenegrasp.sim.scenes import clutter_scene
+
+    path = Path(__file__).parents[1] / "scripts" / "clutter_completion.py"
+    spec = importlib.util.spec_from_file_location("clutter_completion", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    world = clutter_scene(load_objects("dev-clutter")[:6], 3, "box")
+    before = {i: world.object_pose(i) for i in world.present()}
+    with DepthRenderer(world) as renderer:
+        rows = script.scene_rows(world, renderer, real_camera_pose(45), ShapeCompleter(), np.random.default_rng(0), (0, 3))
+    assert len(rows) >= 4
+    assert all(r["points_alone"] >= 0.9 * r["points_clutter"] for r in rows)
+    assert any(r["points_alone"] > 1.2 * r["points_clutter"] for r in rows)  # clutter hid part of some object
+    assert all(np.isfinite(r["network_alone_mm"]) and r["network_alone_mm"] < 20 for r in rows)
+    assert all(np.allclose(world.object_pose(i), pose) for i, pose in before.items())

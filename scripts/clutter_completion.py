@@ -1,0 +1,126 @@
+"""How much worse is the completion in clutter than alone? (issue 17, item 5.)
+
+The completion network was trained on single, unoccluded objects (training/completion_data.py),
+but in clutter each object is partly hidden by its neighbours. For each val clutter scene (the
+benchmark's: ``bench clutter --objects val``, its scenes and seeds), the scene is seen from the
+paper's clutter camera (45 deg, the Kinect model), and each object's located points are taken
+from the simulator's true mask (perception.mask_regions), so segmentation plays no part. Each
+object is then seen again from the same camera with every other object moved out of view, at
+the same pose (``alone``). Both point sets are completed by the shipped network (the pipeline's
+ShapeCompleter, seed 0) and compared with the object's true mesh: the Chamfer distance
+(completion_train.chamfer_mm, 2,000 surface samples each), beside the extruded convex hull of
+the same points (the issue's baseline). Objects with fewer than MIN_REGION_POINTS located
+points in either view are left out, as the pipeline leaves them.
+
+Printed: the mean Chamfer in clutter and alone, network and hull, overall and by the share of
+the object's points that clutter still shows (clutter points / alone points). Every object's row
+goes to ``--out``. Run: ``python scripts/clutter_completion.py --scenes 30 --out F.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import trimesh
+from tqdm import tqdm
+
+from scenegrasp.bench.harness import clutter_sets
+from scenegrasp.core.camera import KINECT
+from scenegrasp.core.completion.complete import ShapeCompleter
+from scenegrasp.core.geometry import make_pose
+from scenegrasp.core.perception import MIN_REGION_POINTS, locate, mask_regions
+from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
+from scenegrasp.sim.objects import load_objects
+from scenegrasp.sim.scenes import PAPER_CLUTTER_ANGLE_DEG, capture, clutter_scene
+from scenegrasp.training.completion_train import CHAMFER_SAMPLES, chamfer_mm, hull_to_table
+
+SHOWN_BINS = (0.0, 0.5, 0.8, np.inf)  # share of the object's alone points that clutter shows
+
+
+def object_points(frame) -> dict[int, np.ndarray]:
+    """Located points (N, 3) of each object with enough of them, by mask label (object index + 1)."""
+    located = locate(frame, frame.cell)
+    regions = mask_regions(frame.segmask, located.pixels)
+    return {int(frame.segmask[tuple(located.pixels[r[0]])]): located.points[r] for r in regions}
+
+
+def distances(points: np.ndarray, mesh: trimesh.Trimesh, completer: ShapeCompleter, camera_pose: np.ndarray,
+              rng: np.random.Generator) -> tuple[float, float]:
+    """Chamfer (mm) of the network's completion and of the extruded hull of ``points`` to ``mesh``."""
+    truth = trimesh.sample.sample_surface(mesh, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0]
+    completed = completer.complete([points], camera_pose, seed=0)[0].mesh
+    network = (chamfer_mm(trimesh.sample.sample_surface(completed, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0], truth)
+               if completed is not None else float("nan"))
+    hull = hull_to_table(points)
+    return network, chamfer_mm(trimesh.sample.sample_surface(hull, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0], truth)
+
+
+def scene_rows(world, renderer: DepthRenderer, camera: np.ndarray, completer: ShapeCompleter, rng: np.random.Generator,
+               seeds: tuple[int, int]) -> list[dict]:
+    """One row per object of ``world`` that both views show enough of; ``seeds`` (run seed,
+    scene) seed the sensor noise. The world is left as it was found."""
+    poses = {i: world.object_pose(i) for i in world.present()}
+    in_clutter = object_points(capture(world, renderer, camera, KINECT, np.random.default_rng([*seeds, 0])))
+    rows = []
+    for i in poses:
+        if i + 1 not in in_clutter:
+            continue
+        for j in poses:  # every other object out of view, none moved by physics
+            world.set_object_pose(j, poses[j] if j == i else make_pose(np.eye(3), [0.0, 0.0, -10.0 - j]))
+        alone = object_points(capture(world, renderer, camera, KINECT, np.random.default_rng([*seeds, 1, i])))
+        for j in poses:
+            world.set_object_pose(j, poses[j])
+        if i + 1 not in alone:
+            continue
+        mesh = world.objects[i].mesh.copy().apply_transform(poses[i])
+        clutter_net, clutter_hull = distances(in_clutter[i + 1], mesh, completer, camera, rng)
+        alone_net, alone_hull = distances(alone[i + 1], mesh, completer, camera, rng)
+        rows.append({"scene": seeds[1], "object": world.objects[i].name, "points_clutter": len(in_clutter[i + 1]),
+                     "points_alone": len(alone[i + 1]), "network_clutter_mm": clutter_net, "hull_clutter_mm": clutter_hull,
+                     "network_alone_mm": alone_net, "hull_alone_mm": alone_hull})
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="val")
+    parser.add_argument("--scenes", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args()
+    completer, rng, rows = ShapeCompleter(), np.random.default_rng(args.seed), []
+    camera = real_camera_pose(PAPER_CLUTTER_ANGLE_DEG)
+    for s, objects in enumerate(tqdm(clutter_sets(load_objects(args.objects), args.scenes, args.seed, "box"),
+                                     desc="clutter completion", unit="scene")):
+        world = clutter_scene(objects, args.seed + s, "box")
+        with DepthRenderer(world) as renderer:
+            rows += scene_rows(world, renderer, camera, completer, rng, (args.seed, s))
+    summary = summarise(rows)
+    for line in summary["lines"]:
+        print(line)
+    with open(args.out, "w") as f:
+        json.dump({"objects": args.objects, "scenes": args.scenes, "seed": args.seed, "min_points": MIN_REGION_POINTS,
+                   "summary": summary, "rows": rows}, f, indent=1)
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Mean distances over all rows and by the shown share (SHOWN_BINS), with printable lines."""
+    def mean(sel: list[dict], key: str) -> float:
+        values = np.array([r[key] for r in sel], float)
+        return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+
+    groups = {"all": rows}
+    shown = np.array([r["points_clutter"] / r["points_alone"] for r in rows])
+    for lo, hi in zip(SHOWN_BINS[:-1], SHOWN_BINS[1:]):
+        groups[f"shown {lo:.1f}-{hi:.1f}" if np.isfinite(hi) else f"shown {lo:.1f}+"] = [r for r, v in zip(rows, shown) if lo <= v < hi]
+    keys = ("network_clutter_mm", "network_alone_mm", "hull_clutter_mm", "hull_alone_mm")
+    table = {g: {"objects": len(sel), **{k: mean(sel, k) for k in keys}} for g, sel in groups.items() if sel}
+    lines = [f"{g:16s} {t['objects']:4d} objects: network {t['network_clutter_mm']:.2f} mm in clutter, {t['network_alone_mm']:.2f} alone; "
+             f"hull {t['hull_clutter_mm']:.2f} / {t['hull_alone_mm']:.2f}" for g, t in table.items()]
+    return {"groups": table, "lines": lines}
+
+
+if __name__ == "__main__":
+    main()
