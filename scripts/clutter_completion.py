@@ -4,13 +4,15 @@ The completion network was trained on single, unoccluded objects (training/compl
 but in clutter each object is partly hidden by its neighbours. For each val clutter scene (the
 benchmark's: ``bench clutter --objects val``, its scenes and seeds), the scene is seen from the
 paper's clutter camera (45 deg, the Kinect model), and each object's located points are taken
-from the simulator's true mask (perception.mask_regions), so segmentation plays no part. Each
-object is then seen again from the same camera with every other object moved out of view, at
-the same pose (``alone``). Both point sets are completed by the shipped network (the pipeline's
-ShapeCompleter, seed 0) and compared with the object's true mesh: the Chamfer distance
-(completion_train.chamfer_mm, 2,000 surface samples each), beside the extruded convex hull of
-the same points (the issue's baseline). Objects with fewer than MIN_REGION_POINTS located
-points in either view are left out, as the pipeline leaves them.
+from the simulator's true mask (perception.mask_regions), so segmentation plays no part. Points
+farther than STRAY_M from the object's true mesh are dropped (and counted): the sensor model
+reads depth at jittered pixels, so at an edge a pixel under the object's label may carry a
+neighbour's depth. Each object is then seen again from the same camera with every other object
+moved out of view, at the same pose (``alone``). Both point sets are completed by the shipped
+network (the pipeline's ShapeCompleter, seed 0) and compared with one sample of the object's
+true surface: the Chamfer distance (completion_train.chamfer_mm, 2,000 surface samples each),
+beside the extruded convex hull of the same points (the issue's baseline). Objects with fewer
+than MIN_REGION_POINTS points in either view are left out, as the pipeline leaves them.
 
 Printed: the mean Chamfer in clutter and alone, network and hull, overall and by the share of
 the object's points that clutter still shows (clutter points / alone points). Every object's row
@@ -29,7 +31,7 @@ from tqdm import tqdm
 from scenegrasp.bench.harness import clutter_sets
 from scenegrasp.core.camera import KINECT
 from scenegrasp.core.completion.complete import ShapeCompleter
-from scenegrasp.core.geometry import make_pose
+from scenegrasp.core.geometry import is_identity, make_pose
 from scenegrasp.core.perception import MIN_REGION_POINTS, locate, mask_regions
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
 from scenegrasp.sim.objects import load_objects
@@ -37,19 +39,28 @@ from scenegrasp.sim.scenes import PAPER_CLUTTER_ANGLE_DEG, capture, clutter_scen
 from scenegrasp.training.completion_train import CHAMFER_SAMPLES, chamfer_mm, hull_to_table
 
 SHOWN_BINS = (0.0, 0.5, 0.8, np.inf)  # share of the object's alone points that clutter shows
+STRAY_M = 0.005  # m: located points farther than this from their object's true mesh are dropped (on_surface)
 
 
 def object_points(frame) -> dict[int, np.ndarray]:
-    """Located points (N, 3) of each object with enough of them, by mask label (object index + 1)."""
+    """Located points (N, 3, world) of each object with enough of them, by mask label (object index + 1)."""
     located = locate(frame, frame.cell)
+    if not is_identity(located.cell_pose):
+        raise ValueError("the true meshes and the completion's camera are in the simulator's frame: use its own cell")
     regions = mask_regions(frame.segmask, located.pixels)
     return {int(frame.segmask[tuple(located.pixels[r[0]])]): located.points[r] for r in regions}
 
 
-def distances(points: np.ndarray, mesh: trimesh.Trimesh, completer: ShapeCompleter, camera_pose: np.ndarray,
+def on_surface(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
+    """The ``points`` within STRAY_M of ``mesh``: the sensor model reads depth at jittered pixels,
+    so at an object's edge a pixel under its label may carry a neighbour's depth."""
+    return points[np.abs(trimesh.proximity.signed_distance(mesh, points)) <= STRAY_M]
+
+
+def distances(points: np.ndarray, truth: np.ndarray, completer: ShapeCompleter, camera_pose: np.ndarray,
               rng: np.random.Generator) -> tuple[float, float]:
-    """Chamfer (mm) of the network's completion and of the extruded hull of ``points`` to ``mesh``."""
-    truth = trimesh.sample.sample_surface(mesh, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0]
+    """Chamfer (mm) of the network's completion and of the extruded hull of ``points`` to the true
+    surface samples ``truth`` (M, 3)."""
     completed = completer.complete([points], camera_pose, seed=0)[0].mesh
     network = (chamfer_mm(trimesh.sample.sample_surface(completed, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0], truth)
                if completed is not None else float("nan"))
@@ -59,27 +70,35 @@ def distances(points: np.ndarray, mesh: trimesh.Trimesh, completer: ShapeComplet
 
 def scene_rows(world, renderer: DepthRenderer, camera: np.ndarray, completer: ShapeCompleter, rng: np.random.Generator,
                seeds: tuple[int, int]) -> list[dict]:
-    """One row per object of ``world`` that both views show enough of; ``seeds`` (run seed,
-    scene) seed the sensor noise. The world is left as it was found."""
+    """One row per object of ``world`` that both views show enough of (after stray points are
+    dropped); ``seeds`` (run seed, scene) seed the sensor noise. The objects are put back where
+    they were found."""
     poses = {i: world.object_pose(i) for i in world.present()}
     in_clutter = object_points(capture(world, renderer, camera, KINECT, np.random.default_rng([*seeds, 0])))
     rows = []
     for i in poses:
         if i + 1 not in in_clutter:
             continue
-        for j in poses:  # every other object out of view, none moved by physics
-            world.set_object_pose(j, poses[j] if j == i else make_pose(np.eye(3), [0.0, 0.0, -10.0 - j]))
-        alone = object_points(capture(world, renderer, camera, KINECT, np.random.default_rng([*seeds, 1, i])))
-        for j in poses:
-            world.set_object_pose(j, poses[j])
+        try:
+            for j in poses:  # every other object out of view, none moved by physics
+                world.set_object_pose(j, poses[j] if j == i else make_pose(np.eye(3), [0.0, 0.0, -10.0 - j]))
+            alone = object_points(capture(world, renderer, camera, KINECT, np.random.default_rng([*seeds, 1, i])))
+        finally:
+            for j in poses:
+                world.set_object_pose(j, poses[j])
         if i + 1 not in alone:
             continue
         mesh = world.objects[i].mesh.copy().apply_transform(poses[i])
-        clutter_net, clutter_hull = distances(in_clutter[i + 1], mesh, completer, camera, rng)
-        alone_net, alone_hull = distances(alone[i + 1], mesh, completer, camera, rng)
-        rows.append({"scene": seeds[1], "object": world.objects[i].name, "points_clutter": len(in_clutter[i + 1]),
-                     "points_alone": len(alone[i + 1]), "network_clutter_mm": clutter_net, "hull_clutter_mm": clutter_hull,
-                     "network_alone_mm": alone_net, "hull_alone_mm": alone_hull})
+        clutter, by_itself = on_surface(in_clutter[i + 1], mesh), on_surface(alone[i + 1], mesh)
+        if min(len(clutter), len(by_itself)) < MIN_REGION_POINTS:
+            continue
+        truth = trimesh.sample.sample_surface(mesh, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0]  # one for both views
+        clutter_net, clutter_hull = distances(clutter, truth, completer, camera, rng)
+        alone_net, alone_hull = distances(by_itself, truth, completer, camera, rng)
+        rows.append({"scene": seeds[1], "object": world.objects[i].name, "points_clutter": len(clutter),
+                     "points_alone": len(by_itself), "stray_clutter": len(in_clutter[i + 1]) - len(clutter),
+                     "stray_alone": len(alone[i + 1]) - len(by_itself), "network_clutter_mm": clutter_net,
+                     "hull_clutter_mm": clutter_hull, "network_alone_mm": alone_net, "hull_alone_mm": alone_hull})
     return rows
 
 

@@ -482,5 +482,9 @@ def test_clutter_completion_sees_each_object_alone_where_it_lay():
     assert len(rows) >= 4
     assert all(r["points_alone"] >= 0.9 * r["points_clutter"] for r in rows)
     assert any(r["points_alone"] > 1.2 * r["points_clutter"] for r in rows)  # clutter hid part of some object
-    assert all(np.isfinite(r["network_alone_mm"]) and r["network_alone_mm"] < 20 for r in rows)
+    assert all(np.isfinite(r[k]) and r[k] < 30 for r in rows for k in
+               ("network_alone_mm", "network_clutter_mm", "hull_alone_mm", "hull_clutter_mm"))
     assert all(np.allclose(world.object_pose(i), pose) for i, pose in before.items())
+    summary = script.summarise([{**rows[0], "points_clutter": 10, "points_alone": 40}, {**rows[1], "points_clutter": 40, "points_alone": 40}])
+    assert summary["groups"]["all"]["objects"] == 2
+    assert summary["groups"]["shown 0.0-0.5"]["objects"] == summary["groups"]["shown 0.8+"]["objects"] == 1
