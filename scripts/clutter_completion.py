@@ -10,7 +10,8 @@ reads depth at jittered pixels, so at an edge a pixel under the object's label m
 neighbour's depth. Each object is then seen again from the same camera with every other object
 moved out of view, at the same pose (``alone``). Both point sets are completed by the shipped
 network (the pipeline's ShapeCompleter, seed 0) and compared with one sample of the object's
-true surface: the Chamfer distance (completion_train.chamfer_mm, 2,000 surface samples each),
+true surface: the Chamfer distance (completion_train.chamfer_mm, 2,000 surface samples each,
+completion_train.surface_samples),
 beside the extruded convex hull of the same points (the issue's baseline). Objects with fewer
 than MIN_REGION_POINTS points in either view are left out, as the pipeline leaves them.
 
@@ -32,11 +33,11 @@ from scenegrasp.bench.harness import clutter_sets
 from scenegrasp.core.camera import KINECT
 from scenegrasp.core.completion.complete import ShapeCompleter
 from scenegrasp.core.geometry import is_identity, make_pose
-from scenegrasp.core.perception import MIN_REGION_POINTS, locate, mask_regions
+from scenegrasp.core.perception import MIN_REGION_POINTS, locate, mask_labels, mask_regions
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
 from scenegrasp.sim.objects import load_objects
 from scenegrasp.sim.scenes import PAPER_CLUTTER_ANGLE_DEG, capture, clutter_scene
-from scenegrasp.training.completion_train import CHAMFER_SAMPLES, chamfer_mm, hull_to_table
+from scenegrasp.training.completion_train import chamfer_mm, finite_mean, hull_to_table, surface_samples
 
 SHOWN_BINS = (0.0, 0.5, 0.8, np.inf)  # share of the object's alone points that clutter shows
 STRAY_M = 0.005  # m: located points farther than this from their object's true mesh are dropped (on_surface)
@@ -48,7 +49,7 @@ def object_points(frame) -> dict[int, np.ndarray]:
     if not is_identity(located.cell_pose):
         raise ValueError("the true meshes and the completion's camera are in the simulator's frame: use its own cell")
     regions = mask_regions(frame.segmask, located.pixels)
-    return {int(frame.segmask[tuple(located.pixels[r[0]])]): located.points[r] for r in regions}
+    return {label: located.points[r] for label, r in zip(mask_labels(frame.segmask, located.pixels, regions), regions)}
 
 
 def on_surface(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
@@ -62,10 +63,8 @@ def distances(points: np.ndarray, truth: np.ndarray, completer: ShapeCompleter, 
     """Chamfer (mm) of the network's completion and of the extruded hull of ``points`` to the true
     surface samples ``truth`` (M, 3)."""
     completed = completer.complete([points], camera_pose, seed=0)[0].mesh
-    network = (chamfer_mm(trimesh.sample.sample_surface(completed, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0], truth)
-               if completed is not None else float("nan"))
-    hull = hull_to_table(points)
-    return network, chamfer_mm(trimesh.sample.sample_surface(hull, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0], truth)
+    return (chamfer_mm(surface_samples(completed, rng), truth),
+            chamfer_mm(surface_samples(hull_to_table(points), rng), truth))
 
 
 def scene_rows(world, renderer: DepthRenderer, camera: np.ndarray, completer: ShapeCompleter, rng: np.random.Generator,
@@ -92,7 +91,7 @@ def scene_rows(world, renderer: DepthRenderer, camera: np.ndarray, completer: Sh
         clutter, by_itself = on_surface(in_clutter[i + 1], mesh), on_surface(alone[i + 1], mesh)
         if min(len(clutter), len(by_itself)) < MIN_REGION_POINTS:
             continue
-        truth = trimesh.sample.sample_surface(mesh, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0]  # one for both views
+        truth = surface_samples(mesh, rng)  # one sample for both views
         clutter_net, clutter_hull = distances(clutter, truth, completer, camera, rng)
         alone_net, alone_hull = distances(by_itself, truth, completer, camera, rng)
         rows.append({"scene": seeds[1], "object": world.objects[i].name, "points_clutter": len(clutter),
@@ -126,16 +125,12 @@ def main() -> None:
 
 def summarise(rows: list[dict]) -> dict:
     """Mean distances over all rows and by the shown share (SHOWN_BINS), with printable lines."""
-    def mean(sel: list[dict], key: str) -> float:
-        values = np.array([r[key] for r in sel], float)
-        return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
-
     groups = {"all": rows}
     shown = np.array([r["points_clutter"] / r["points_alone"] for r in rows])
     for lo, hi in zip(SHOWN_BINS[:-1], SHOWN_BINS[1:]):
         groups[f"shown {lo:.1f}-{hi:.1f}" if np.isfinite(hi) else f"shown {lo:.1f}+"] = [r for r, v in zip(rows, shown) if lo <= v < hi]
     keys = ("network_clutter_mm", "network_alone_mm", "hull_clutter_mm", "hull_alone_mm")
-    table = {g: {"objects": len(sel), **{k: mean(sel, k) for k in keys}} for g, sel in groups.items() if sel}
+    table = {g: {"objects": len(sel), **{k: finite_mean([r[k] for r in sel]) for k in keys}} for g, sel in groups.items() if sel}
     lines = [f"{g:16s} {t['objects']:4d} objects: network {t['network_clutter_mm']:.2f} mm in clutter, {t['network_alone_mm']:.2f} alone; "
              f"hull {t['hull_clutter_mm']:.2f} / {t['hull_alone_mm']:.2f}" for g, t in table.items()]
     return {"groups": table, "lines": lines}

@@ -33,7 +33,7 @@ from scenegrasp.core.frame import Frame
 from scenegrasp.core.grasping.analytic import plan_on_meshes
 from scenegrasp.core.grasping.grasp import Grasp, top_down_pose
 from scenegrasp.core.grasping.ranking import COM_WEIGHT, centres_of_mass, rank
-from scenegrasp.core.perception import Located, locate, mask_regions, segment, touching_groups
+from scenegrasp.core.perception import Located, locate, mask_labels, mask_regions, segment, touching_groups
 from scenegrasp.sim.cell import SIM_CELL
 from scenegrasp.sim.objects import ObjectModel, load_by_name
 from scenegrasp_client.motion import MIN_QUALITY
@@ -169,7 +169,7 @@ class TrueShapePlanner(PipelinePlanner):
         located = locate(frame, frame.cell or SIM_CELL)
         regions = mask_regions(frame.segmask, located.pixels)
         row = {int(i): k for k, i in enumerate(frame.gt.get("object_ids", range(len(everything))))}
-        labels = [int(frame.segmask[tuple(located.pixels[r[0]])]) for r in regions]  # label = object id + 1
+        labels = mask_labels(frame.segmask, located.pixels, regions)  # label = object id + 1
         return {k + 1: everything[row[label - 1]] for k, label in enumerate(labels)}, located, regions
 
     def plan(self, frame: Frame) -> list[Grasp]:

@@ -246,6 +246,11 @@ def mask_regions(segmask: np.ndarray, pixels: np.ndarray) -> list[np.ndarray]:
     return sorted((r for r in regions if len(r) >= MIN_REGION_POINTS), key=len, reverse=True)
 
 
+def mask_labels(segmask: np.ndarray, pixels: np.ndarray, regions: list[np.ndarray]) -> list[int]:
+    """The mask label of each of mask_regions' ``regions`` (one label per region)."""
+    return [int(segmask[tuple(pixels[r[0]])]) for r in regions]
+
+
 def segment(points: np.ndarray, viewpoint: np.ndarray) -> list[np.ndarray]:
     """Indices of each object's points (``points`` (N, 3) world, m; ``viewpoint`` (3,) the camera
     position), largest first; every point in at most one region (module doc)."""

@@ -189,10 +189,19 @@ def chamfer_mm(a: np.ndarray, b: np.ndarray) -> float:
     return 500.0 * (cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
 
 
-def _surface(mesh: trimesh.Trimesh | None, rng: np.random.Generator) -> np.ndarray:
+def surface_samples(mesh: trimesh.Trimesh | None, rng: np.random.Generator) -> np.ndarray:
+    """(CHAMFER_SAMPLES, 3) points sampled on ``mesh``'s surface; (0, 3) for no mesh or an empty
+    one (chamfer_mm then gives NaN)."""
     if mesh is None or len(mesh.faces) == 0:
         return np.zeros((0, 3))
     return trimesh.sample.sample_surface(mesh, CHAMFER_SAMPLES, seed=int(rng.integers(2**31)))[0]
+
+
+def finite_mean(values) -> float:
+    """Mean of the finite ``values``; NaN, without numpy's warning, when there are none."""
+    values = np.asarray(values, float)
+    finite = np.isfinite(values)
+    return float(values[finite].mean()) if finite.any() else float("nan")
 
 
 def family(name: str) -> str:
@@ -218,14 +227,10 @@ def _breakdown(views: list[dict], key: str) -> dict:
     """Mean IoU and Chamfer of each method over the views grouped by ``key`` (family or band),
     views without a distance (NaN: an empty completion) skipped in the means, and the number of
     views in each group."""
-    def mean(values: list[float]) -> float:
-        values = np.asarray(values, float)
-        return float(values[np.isfinite(values)].mean()) if np.isfinite(values).any() else float("nan")
-
     groups: dict[str, list[dict]] = {}
     for v in views:
         groups.setdefault(v[key], []).append(v)
-    return {g: {"views": len(rows), **{m: {metric: mean([r[m][metric] for r in rows]) for metric in ("iou", "chamfer_mm")}
+    return {g: {"views": len(rows), **{m: {metric: finite_mean([r[m][metric] for r in rows]) for metric in ("iou", "chamfer_mm")}
                                        for m in rows[0]["methods"]}}
             for g, rows in sorted(groups.items())}
 
@@ -260,15 +265,15 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             pred = mean >= 0.5
             gt_mesh = obj.mesh.copy()
             gt_mesh.apply_transform(data["object_poses"][i])
-            gt = _surface(gt_mesh, rng)
+            gt = surface_samples(gt_mesh, rng)
             centres_world = transform_points(cam, framing.centres())
             observed_points = centres_world[observed.ravel()]
             hull = hull_to_table(observed_points)
             hull_grid = (Delaunay(hull.vertices).find_simplex(centres_world) >= 0).reshape(observed.shape)
             view = {"family": family(str(name)), "elevation": elevation_band(elevation_deg(cam)), "methods": methods}
-            for method, grid_pred, surface in (("network", pred, _surface(occupancy_mesh(mean, framing, cam), rng)),
+            for method, grid_pred, surface in (("network", pred, surface_samples(occupancy_mesh(mean, framing, cam), rng)),
                                                ("observed", observed, observed_points),
-                                               ("baseline", hull_grid, _surface(hull, rng))):
+                                               ("baseline", hull_grid, surface_samples(hull, rng))):
                 view[method] = {"iou": float(iou(grid_pred[None], target[None])[0]), "chamfer_mm": chamfer_mm(surface, gt)}
                 for metric in ("iou", "chamfer_mm"):
                     stats[method][metric].append(view[method][metric])
