@@ -72,6 +72,33 @@ def test_pair_targets_cover_the_object_and_inputs_the_visible_side():
     assert k_hidden > k_obs
 
 
+def test_occluders_hide_part_of_the_object_and_touch_nothing():
+    """Beside its occluders a view's object keeps its pose and camera, loses some of its points and
+    keeps none of theirs; the occluders rest on the table and touch neither it nor each other."""
+    from trimesh.collision import CollisionManager
+
+    obj, others = make_primitive(3), [make_primitive(k) for k in (4, 5, 6)]
+    kept = []
+    for seed in range(12):
+        alone = completion_data.random_view(obj, np.random.default_rng(seed))
+        hidden = completion_data.random_view(obj, np.random.default_rng(seed), others, occluders=3)
+        assert np.array_equal(alone.camera_pose, hidden.camera_pose) and np.array_equal(alone.object_pose, hidden.object_pose)
+        mesh = obj.mesh.copy().apply_transform(hidden.object_pose)
+        world = transform_points(hidden.camera_pose, hidden.points_cam)
+        assert np.abs(trimesh.proximity.signed_distance(mesh, world)).max() < 0.01  # no occluder's depth under the object's label
+        kept.append(len(hidden.points_cam) / len(alone.points_cam))
+    assert min(kept) < 0.8  # some views lose a fifth of the object or more
+    target = obj.mesh.copy().apply_transform(alone.object_pose)
+    placed = completion_data.place_occluders(target, others, 3, 0.0, np.random.default_rng(0))
+    manager = CollisionManager()
+    for k, m in enumerate([target, *placed]):
+        assert not manager.in_collision_single(m), f"mesh {k} touches one placed before it"
+        manager.add_object(str(k), m)
+    assert all(abs(m.bounds[0, 2]) < 1e-6 for m in placed)
+    with pytest.raises(ValueError, match="0 or more, got -1"):
+        completion_data.CompletionDataConfig(objects=["primitive_0003"], occluders=-1)
+
+
 def test_mc_dropout_samples_differ_while_their_mean_is_stable():
     torch.manual_seed(0)
     net = network.CompletionNet(width=0.5, fc=64)
@@ -154,6 +181,11 @@ def test_tiny_training_run_lowers_the_loss_and_keeps_its_framing(tmp_path):
     assert np.mean(losses[-2:]) < np.mean(losses[:2])
     assert summary["train_pairs"] > 0 and (tmp_path / "w" / "tiny_loss.png").exists()
     assert network.load(tmp_path / "w" / "tiny.pt")[0].framing == "table"  # the service frames as it was trained
+    tuned = dataclasses.replace(config, init=str(tmp_path / "w" / "tiny.pt"), epochs=1)
+    completion_train.train(tuned, tmp_path / "w", "tuned", log_every=3)
+    assert json.loads((tmp_path / "w" / "tuned.json").read_text())["history"]["train_loss"][0] < losses[0]  # it starts trained
+    with pytest.raises(ValueError, match="fc 64"):
+        completion_train.train(dataclasses.replace(tuned, fc=32), tmp_path / "w", "mismatched")
 
 
 def test_shipped_weights_reproduce_their_card():

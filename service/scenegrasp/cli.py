@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -12,8 +11,6 @@ from scenegrasp.core.completion.voxel import FRAMINGS
 from scenegrasp.core.grasping.ranking import SAMPLE_ORDERS
 from scenegrasp.core.precision import DEFAULT_PRECISION
 from scenegrasp_client.robot_loop import CAMERA_MODES
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def _floats(text: str) -> list[float]:
@@ -190,9 +187,11 @@ def cmd_datagen(args) -> int:
         from scenegrasp.training.completion_data import generate as generate_pairs
 
         config = CompletionDataConfig(objects=names, views_per_object=args.views_per_object or 30, seed=args.seed,
-                                      framing=args.framing)
+                                      framing=args.framing, occluders=args.occluders)
         print(json.dumps(generate_pairs(config, Path(args.out), args.workers, args.ray), indent=1))
         return 0
+    if args.occluders:
+        raise ValueError("--occluders is for datagen completion; gqcnn views have one object each")
     from scenegrasp.training.gqcnn_data import DatagenConfig, generate
 
     config = DatagenConfig(objects=names, views=args.views, views_per_object=args.views_per_object or 6, seed=args.seed)
@@ -209,9 +208,11 @@ def cmd_train(args) -> int:
             raise ValueError("train completion needs --val-data (a dataset of val objects)")
         config = CompletionTrainConfig(data=args.data, val_data=args.val_data, epochs=args.epochs or 20, width=args.width,
                                        batch=args.batch or 32, lr=args.lr or 1e-3, seed=args.seed,
-                                       max_minutes=args.max_minutes, threads=args.threads)
+                                       max_minutes=args.max_minutes, threads=args.threads, init=args.init)
         print(json.dumps(train_completion(config, Path(args.out), args.name, report=Path(args.report or "docs/completion")), indent=1))
         return 0
+    if args.init:
+        raise ValueError("--init is for train completion: a grasp network trains from random weights")
     from scenegrasp.training.gqcnn_train import TrainConfig, train
 
     config = TrainConfig(data=args.data, val_data=args.val_data, epochs=args.epochs or 8, width=args.width,
@@ -228,8 +229,10 @@ def cmd_eval(args) -> int:
 
         model = args.model if args.model != "top" else "completion"
         print(json.dumps(evaluate_completion(model, args.objects, Path(args.out), args.seed, args.views_per_object or 10,
-                                             args.samples, record=args.record), indent=1))
+                                             args.samples, record=args.record, occluders=args.occluders), indent=1))
         return 0
+    if args.occluders:
+        raise ValueError("--occluders is for eval completion; gqcnn views have one object each")
     from scenegrasp.training.gqcnn_train import evaluate_objects
 
     metrics = evaluate_objects(args.model, args.objects, args.views, Path(args.out), args.seed, args.views_per_object or 6,
@@ -444,6 +447,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 30)")
     p.add_argument("--framing", default="observed", choices=FRAMINGS,
                    help="completion: the grid's box holds the observed points, or them and their drop onto the table")
+    p.add_argument("--occluders", type=int, default=0,
+                   help="completion: up to this many other objects beside each view's object, hiding parts of it (0: alone)")
     p.add_argument("--limit", type=int, default=0, help="use only the first N objects (0: all)")
     p.add_argument("--workers", type=int, default=2, help="local processes")
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="run the shards on this Ray cluster ('local': a local instance)")
@@ -463,6 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-minutes", type=float, default=60.0, help="stop after this much training time")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--init", default="", metavar="MODEL",
+                   help="completion: start from this model's weights (shipped name or .pt path) instead of random ones")
     p.add_argument("--clear-of-table-only", action="store_true",
                    help="gqcnn: train on the grasps whose swept hand stays above the table (the planner drops the rest itself)")
     p.add_argument("--out", default="service/scenegrasp/core/weights", help="folder for the weights and model card")
@@ -476,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--views", default=None, choices=["top", "all", "completed"], help="gqcnn: view distribution (default: the model's own)")
     p.add_argument("--views-per-object", type=int, default=0, help="views per object (default: gqcnn 6, completion 10)")
     p.add_argument("--samples", type=int, default=10, help="completion: Monte-Carlo dropout samples")
+    p.add_argument("--occluders", type=int, default=0,
+                   help="completion: up to this many other objects beside each view's object, hiding parts of it (0: alone)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--record", action="store_true", help="write the figures into the shipped model's card")
     p.add_argument("--out", required=True, help="folder for metrics.json and plots")

@@ -10,6 +10,18 @@ same framing: voxels whose centre is inside any of its convex pieces (pybullet's
 are unions of overlapping convex parts, where a ray-parity inside test fails) or that its
 surface passes through.
 
+With ``occluders`` k > 0 each view also has 0 to k other objects of the same shard (train objects
+too) on the table beside the target, the first on the camera's side (its azimuth within
+OCCLUDER_SPREAD of the camera's), each pushed out from the target in OCCLUDER_STEP steps until it
+touches nothing placed before it (fcl, trimesh's collision manager; fcl reports surfaces that cross,
+so an occluder wholly inside the target, or around it, counts as free where it starts: 2 of 600
+val placements). The input is the target's own pixels (the ray caster's geometry ids, as the
+simulator's true mask labels them), less those within OCCLUDER_GUARD_PX steps up, down, left or
+right of an occluder's (the sensor model reads depth at jittered pixels, so an edge pixel may carry
+the occluder's depth); the target is still the whole object. Views that draw no occluder keep
+every observed point above the table, as views made without occluders do. This is the
+clutter the pipeline meets: neighbours hide parts of each object (docs/completion/clutter).
+
 Grids are stored bit-packed (np.packbits over the flattened C-order grid).
 """
 
@@ -21,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.ndimage import binary_dilation
 
 from scenegrasp.core.camera import KINECT, Intrinsics, backproject, raycast_depth
 from scenegrasp.core.completion.voxel import GRID, Framing, inside_convex_pieces
@@ -36,6 +49,9 @@ ELEVATION = (np.deg2rad(20.0), np.deg2rad(90.0))
 DISTANCE = (0.85, 1.1)  # m: beyond the Kinect's 0.8 m minimum range, about the real camera's 0.95 m
 SHARD_OBJECTS = 10
 MIN_POINTS = 30  # views with fewer observed points are dropped (the pipeline would not see an object)
+OCCLUDER_SPREAD = np.deg2rad(45.0)  # rad: the first occluder's azimuth about the target, around the camera's
+OCCLUDER_STEP = 0.005  # m: how far an occluder is pushed out from the target per try
+OCCLUDER_GUARD_PX = 2  # target pixels this close to an occluder's are dropped (jittered edge depth)
 
 
 @dataclass(frozen=True)
@@ -45,6 +61,11 @@ class CompletionDataConfig:
     grid: int = GRID
     seed: int = 0
     framing: str = "observed"  # completion/voxel.py FRAMINGS
+    occluders: int = 0  # at most this many other objects beside the target in each view (0: alone)
+
+    def __post_init__(self):
+        if self.occluders < 0:
+            raise ValueError(f"occluders is how many other objects may stand beside each view's object: 0 or more, got {self.occluders}")
 
     @property
     def n_shards(self) -> int:
@@ -62,24 +83,50 @@ class PartialView:
 
 
 def render_partial(obj, object_pose: np.ndarray, camera_pose: np.ndarray, rng: np.random.Generator,
-                   intr: Intrinsics = KINECT) -> PartialView:
+                   intr: Intrinsics = KINECT, occluders: tuple[trimesh.Trimesh, ...] = ()) -> PartialView:
     """The observed points of ``obj`` at ``object_pose`` seen through ``intr`` from ``camera_pose``,
-    with the real sensor model; only the object's pixel box (plus a margin) is cast."""
+    with the real sensor model, where ``occluders`` (world-frame meshes) hide it; only the object's
+    pixel box (plus a margin) is cast."""
     mesh = obj.mesh.copy()
     mesh.apply_transform(object_pose)
-    scene = SceneGeometry([mesh], cast_table=True)
+    scene = SceneGeometry([mesh, *occluders], cast_table=True)
     corners = transform_points(invert(camera_pose), trimesh.bounds.corners(mesh.bounds))
     u = intr.fx * corners[:, 0] / corners[:, 2] + intr.cx
     v = intr.fy * corners[:, 1] / corners[:, 2] + intr.cy
     c0, c1 = int(max(np.floor(u.min()) - 8, 0)), int(min(np.ceil(u.max()) + 9, intr.width))
     r0, r1 = int(max(np.floor(v.min()) - 8, 0)), int(min(np.ceil(v.max()) + 9, intr.height))
     roi = Intrinsics(intr.fx, intr.fy, intr.cx - c0, intr.cy - r0, max(c1 - c0, 1), max(r1 - r0, 1))
-    clean, _ = raycast_depth(scene.raycaster, camera_pose, roi)
+    clean, ids = raycast_depth(scene.raycaster, camera_pose, roi)
+    hidden_by = (ids >= 1) & (ids <= len(occluders))
+    own = (ids == 0) & ~binary_dilation(hidden_by, iterations=OCCLUDER_GUARD_PX) if occluders else np.ones(ids.shape, bool)
     depth = kinect_depth(clean, roi, rng)
-    pts = backproject(depth, roi)[depth > 0].astype(np.float64)
+    pts = backproject(depth, roi)[(depth > 0) & own].astype(np.float64)
     world = transform_points(camera_pose, pts)
     keep = world[:, 2] > TABLE_MARGIN
     return PartialView(pts[keep], camera_pose, object_pose)
+
+
+def place_occluders(target: trimesh.Trimesh, others: list, count: int, camera_azimuth: float,
+                    rng: np.random.Generator) -> list[trimesh.Trimesh]:
+    """World-frame meshes of ``count`` objects drawn from ``others`` in random stable poses, set
+    down beside the world-frame ``target`` with no surface crossing its or each other's (see the module)."""
+    from trimesh.collision import CollisionManager
+
+    placed, manager = [], CollisionManager()
+    manager.add_object("target", target)
+    centre = target.bounds.mean(axis=0)
+    for n in range(count):
+        other = others[rng.integers(len(others))]
+        rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ random_stable_rotation(other, rng)
+        mesh = other.mesh.copy().apply_transform(make_pose(rot, [0.0, 0.0, resting_height(other, rot)]))
+        azimuth = camera_azimuth + rng.uniform(-1, 1) * OCCLUDER_SPREAD * (1 if n == 0 else 2)
+        outward = np.array([np.sin(azimuth), -np.cos(azimuth), 0.0])  # camera_on_sphere's azimuth convention
+        mesh.apply_translation([*(centre[:2] - mesh.bounds.mean(axis=0)[:2]), 0.0])
+        while manager.in_collision_single(mesh):
+            mesh.apply_translation(OCCLUDER_STEP * outward)
+        manager.add_object(f"occluder_{n}", mesh)
+        placed.append(mesh)
+    return placed
 
 
 def complete_occupancy(obj, view: PartialView, framing: Framing, rng: np.random.Generator) -> np.ndarray:
@@ -93,14 +140,18 @@ def complete_occupancy(obj, view: PartialView, framing: Framing, rng: np.random.
     return inside | framing.occupancy(transform_points(invert(view.camera_pose) @ view.object_pose, surface))
 
 
-def random_view(obj, rng: np.random.Generator) -> PartialView:
-    """A random stable pose and hemisphere camera for ``obj``."""
+def random_view(obj, rng: np.random.Generator, others: list = (), occluders: int = 0) -> PartialView:
+    """A random stable pose and hemisphere camera for ``obj``, with 0 to ``occluders`` of ``others``
+    (ObjectModels) beside it."""
     rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ random_stable_rotation(obj, rng)
     object_pose = make_pose(rot, [*rng.uniform(-0.1, 0.1, 2), resting_height(obj, rot)])
     target = transform_points(object_pose, obj.mesh.centroid[None])[0]
-    camera = camera_on_sphere(target + rng.uniform(-0.02, 0.02, 3), rng.uniform(*DISTANCE),
-                              rng.uniform(*ELEVATION), rng.uniform(0, 2 * np.pi))
-    return render_partial(obj, object_pose, camera, rng)
+    aim, distance, elevation = target + rng.uniform(-0.02, 0.02, 3), rng.uniform(*DISTANCE), rng.uniform(*ELEVATION)
+    azimuth = rng.uniform(0, 2 * np.pi)  # the draws in the order they were made before occluders, so alone views stay as they were
+    camera = camera_on_sphere(aim, distance, elevation, azimuth)
+    count = int(rng.integers(occluders + 1)) if occluders and others else 0
+    hiding = place_occluders(obj.mesh.copy().apply_transform(object_pose), list(others), count, azimuth, rng) if count else []
+    return render_partial(obj, object_pose, camera, rng, occluders=tuple(hiding))
 
 
 def make_shard(config: CompletionDataConfig, shard: int) -> dict[str, np.ndarray]:
@@ -109,12 +160,11 @@ def make_shard(config: CompletionDataConfig, shard: int) -> dict[str, np.ndarray
     rng = np.random.default_rng([config.seed, shard])
     names = config.objects[shard * SHARD_OBJECTS:(shard + 1) * SHARD_OBJECTS]
     rows = {k: [] for k in ("inputs", "targets", "origins", "voxel", "camera_poses", "object_poses", "object")}
-    for k, name in enumerate(names):
-        obj = load_any(name)
-        if obj is None:
-            continue
+    loaded = {k: obj for k, obj in enumerate(map(load_any, names)) if obj is not None}
+    for k, obj in loaded.items():
+        others = [o for j, o in loaded.items() if j != k]
         for _ in range(config.views_per_object):
-            view = random_view(obj, rng)
+            view = random_view(obj, rng, others, config.occluders)
             if len(view.points_cam) < MIN_POINTS:
                 continue
             framing = Framing.of_object(view.points_cam, view.camera_pose, 0.0, config.framing, config.grid)
@@ -148,9 +198,9 @@ def load_pairs(folder: Path) -> dict[str, np.ndarray]:
     return shards.load(folder, KEYS, "datagen completion")
 
 
-def framing_of(folder: Path) -> str:
-    """The framing (completion/voxel.py FRAMINGS) a dataset folder was made with."""
-    return json.loads((Path(folder) / "manifest.json").read_text())["config"].get("framing", "observed")
+def made_with(folder: Path) -> CompletionDataConfig:
+    """The config a dataset folder was made with (options it predates take their defaults)."""
+    return CompletionDataConfig(**json.loads((Path(folder) / "manifest.json").read_text())["config"])
 
 
 def unpack(packed: np.ndarray, grid: int) -> np.ndarray:

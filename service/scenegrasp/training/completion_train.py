@@ -33,7 +33,7 @@ from scenegrasp.core.completion import network
 from scenegrasp.core.completion.complete import occupancy_mesh
 from scenegrasp.core.completion.voxel import FRAMINGS, Framing
 from scenegrasp.core.geometry import transform_points
-from scenegrasp.training.completion_data import ELEVATION, CompletionDataConfig, framing_of, generate, load_pairs, unpack
+from scenegrasp.training.completion_data import ELEVATION, CompletionDataConfig, generate, load_pairs, made_with, unpack
 from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 CHAMFER_SAMPLES = 2000
@@ -52,6 +52,7 @@ class CompletionTrainConfig:
     seed: int = 0
     max_minutes: float = 60.0
     threads: int = 2
+    init: str = ""  # a model (shipped name or .pt path) to start from instead of random weights: fine-tuning
 
 
 def iou(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -85,11 +86,19 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
     data = load_pairs(Path(config.data))
     val = load_pairs(Path(config.val_data))
     grid = round(np.cbrt(data["inputs"].shape[1] * 8))
-    framing = framing_of(Path(config.data))
-    if framing_of(Path(config.val_data)) != framing:
+    made, val_made = made_with(Path(config.data)), made_with(Path(config.val_data))
+    framing = made.framing
+    if val_made.framing != framing:
         raise ValueError(f"{config.data} and {config.val_data} were framed differently ({framing}, "
-                         f"{framing_of(Path(config.val_data))}): make both with the same datagen --framing")
+                         f"{val_made.framing}): make both with the same datagen --framing")
     model = network.CompletionNet(config.width, grid, config.fc, framing=framing)
+    if config.init:
+        start_from, _ = network.load(config.init)
+        if (start_from.width, start_from.grid, start_from.fc, start_from.framing) != (config.width, grid, config.fc, framing):
+            raise ValueError(f"--init {config.init} is a width {start_from.width}, {start_from.grid}^3, fc {start_from.fc}, "
+                             f"{start_from.framing}-framed network; the data and options ask for width {config.width}, "
+                             f"{grid}^3, fc {config.fc}, {framing}")
+        model.load_state_dict(start_from.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     loss_fn = torch.nn.BCEWithLogitsLoss()
     steps_per_epoch = -(-len(data["inputs"]) // config.batch)
@@ -126,6 +135,7 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
     card = {"name": name, **provenance(config.threads),
             "config": asdict(config), "train_pairs": int(len(data["inputs"])), "train_objects": int(len(data["names"])),
             "val_pairs": int(len(val["inputs"])), "val_objects": int(len(val["names"])),
+            "occluders": made.occluders, "val_occluders": val_made.occluders,
             "parameters": int(sum(p.numel() for p in model.parameters())), "steps": step, "minutes": round(minutes, 1),
             "history": history}
     finish(model, best, out / f"{name}.pt", card, network.save, write_card_markdown)
@@ -144,8 +154,11 @@ def write_card_markdown(card: dict, path: Path) -> None:
              f"{card['fc']} units, dropout {network.DROPOUT}; {card['parameters']:,} parameters; grids framed on "
              f"{FRAMINGS[card.get('framing', 'observed')]} (completion/voxel.py).",
              f"- Data: {card['train_pairs']:,} (partial, complete) pairs of {card['train_objects']} train objects "
-             f"(`{card['config']['data']}`); validation {card['val_pairs']:,} pairs of {card['val_objects']} val objects.",
-             f"- Command: `{card['command']}`", f"- Seed {card['config']['seed']}; {card['steps']:,} steps, "
+             f"(`{card['config']['data']}`); validation {card['val_pairs']:,} pairs of {card['val_objects']} val objects"
+             f"{occluder_words(card.get('occluders', 0), card.get('val_occluders', 0))}.",
+             f"- Command: `{card['command']}`",
+             *([f"- Fine-tuned: started from the weights of `{card['config']['init']}`."] if card["config"].get("init") else []),
+             f"- Seed {card['config']['seed']}; {card['steps']:,} steps, "
              f"{card['minutes']} min on {card['machine']}.",
              f"- Validation objects (best epoch {v['epoch']}): IoU {v['iou']:.3f} (the observed voxels alone: {v['observed_iou']:.3f}){v.get('note', '')}."]
     if t:
@@ -153,6 +166,13 @@ def write_card_markdown(card: dict, path: Path) -> None:
                   f"T = {t['samples']}):", "", "| completion | IoU | Chamfer (mm) |", "|---|---|---|"]
         lines += [f"| {m} | {t[m]['iou']:.3f} | {t[m]['chamfer_mm']:.2f} |" for m in ("network", "observed", "baseline")]
     path.write_text("\n".join(lines) + "\n")
+
+
+def occluder_words(train_occluders: int, val_occluders: int) -> str:
+    """The card's words for the datasets' occluders (completion_data), if any."""
+    if not (train_occluders or val_occluders):
+        return ""
+    return f"; each view with up to {train_occluders} (validation: {val_occluders}) other objects beside its object"
 
 
 def _plot_history(history: dict, path: Path, name: str) -> None:
@@ -304,9 +324,10 @@ def fast_check(model_name: str, objects: str, seed: int, views_per_object: int, 
 
 
 def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views_per_object: int = 10,
-                     samples: int = 10, workers: int = 2, record: bool = False) -> dict:
+                     samples: int = 10, workers: int = 2, record: bool = False, occluders: int = 0) -> dict:
     """IoU and Chamfer distance of network, observed and baseline completions on ``spec``
-    (views synthesized and framed as the model's training data were); writes OUT/metrics.json, a per-object chart
+    (views synthesized and framed as the model's training data were, with up to ``occluders``
+    other objects of the same shard of ``spec`` hiding parts of each: completion_data); writes OUT/metrics.json, a per-object chart
     and a PNG of partial input, completion and ground truth for several objects. With
     ``record`` the figures (and a fast-subset figure for the tests) go into the model card."""
     from scenegrasp.sim.objects import object_names
@@ -314,13 +335,15 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
     model, card = network.load(model_name)
     names = object_names(spec)
     config = CompletionDataConfig(objects=names, views_per_object=views_per_object, grid=model.grid, seed=seed,
-                                  framing=model.framing)
+                                  framing=model.framing, occluders=occluders)
+    if record and occluders:
+        raise ValueError("a model card records the figures on objects alone: --record takes no --occluders")
     with tempfile.TemporaryDirectory() as tmp:  # the synthesized test views are not kept beside the figures
         metrics, per_object, examples, summary = _score(model, config, Path(tmp), samples, workers)
     for m in ("network", "observed", "baseline"):
         metrics[m]["per_object"] = {n: per_object[n][m] for n in per_object}
-    metrics |= {"model": str(model_name), "objects": spec, "views_per_object": views_per_object, "samples": samples,
-                "seed": seed, "views": summary.get("pairs_written"), "datagen": summary}
+    metrics |= {"model": str(model_name), "objects": spec, "views_per_object": views_per_object, "occluders": occluders,
+                "samples": samples, "seed": seed, "views": summary.get("pairs_written"), "datagen": summary}
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
     _plot_per_object(per_object, out / "per_object.png", f"completion '{model_name}' on {spec}")
