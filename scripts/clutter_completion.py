@@ -9,10 +9,11 @@ farther than STRAY_M from the object's true mesh are dropped (and counted): the 
 reads depth at jittered pixels, so at an edge a pixel under the object's label may carry a
 neighbour's depth. Each object is then seen again from the same camera with every other object
 moved out of view, at the same pose (``alone``). Both point sets are completed by the shipped
-network (the pipeline's ShapeCompleter, seed 0) and compared with one sample of the object's
+network, or ``--model`` (the pipeline's ShapeCompleter, seed 0), and compared with one sample of the object's
 true surface: the Chamfer distance (completion_train.chamfer_mm, 2,000 surface samples each,
 completion_train.surface_samples),
-beside the extruded convex hull of the same points (the issue's baseline). Objects with fewer
+beside the extruded convex hull of the same points (the issue's baseline), and the share of
+the true surface outside the completion's grid. Objects with fewer
 than MIN_REGION_POINTS points in either view are left out, as the pipeline leaves them.
 
 Printed: the mean Chamfer in clutter and alone, network and hull, overall and by the share of
@@ -32,7 +33,7 @@ from tqdm import tqdm
 from scenegrasp.bench.harness import clutter_sets
 from scenegrasp.core.camera import KINECT
 from scenegrasp.core.completion.complete import ShapeCompleter
-from scenegrasp.core.geometry import is_identity, make_pose
+from scenegrasp.core.geometry import invert, is_identity, make_pose, transform_points
 from scenegrasp.core.perception import MIN_REGION_POINTS, locate, mask_labels, mask_regions
 from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
 from scenegrasp.sim.objects import load_objects
@@ -59,12 +60,14 @@ def on_surface(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
 
 
 def distances(points: np.ndarray, truth: np.ndarray, completer: ShapeCompleter, camera_pose: np.ndarray,
-              rng: np.random.Generator) -> tuple[float, float]:
+              rng: np.random.Generator) -> tuple[float, float, float]:
     """Chamfer (mm) of the network's completion and of the extruded hull of ``points`` to the true
-    surface samples ``truth`` (M, 3)."""
-    completed = completer.complete([points], camera_pose, seed=0)[0].mesh
-    return (chamfer_mm(surface_samples(completed, rng), truth),
-            chamfer_mm(surface_samples(hull_to_table(points), rng), truth))
+    surface samples ``truth`` (M, 3, world), and the share of ``truth`` outside the completion's
+    grid (framed on ``points``: no network can complete what lies there)."""
+    completion = completer.complete([points], camera_pose, seed=0)[0]
+    outside = 1.0 - completion.framing.to_index(transform_points(invert(camera_pose), truth))[1].mean()
+    return (chamfer_mm(surface_samples(completion.mesh, rng), truth),
+            chamfer_mm(surface_samples(hull_to_table(points), rng), truth), float(outside))
 
 
 def scene_rows(world, renderer: DepthRenderer, camera: np.ndarray, completer: ShapeCompleter, rng: np.random.Generator,
@@ -92,12 +95,13 @@ def scene_rows(world, renderer: DepthRenderer, camera: np.ndarray, completer: Sh
         if min(len(clutter), len(by_itself)) < MIN_REGION_POINTS:
             continue
         truth = surface_samples(mesh, rng)  # one sample for both views
-        clutter_net, clutter_hull = distances(clutter, truth, completer, camera, rng)
-        alone_net, alone_hull = distances(by_itself, truth, completer, camera, rng)
+        clutter_net, clutter_hull, clutter_outside = distances(clutter, truth, completer, camera, rng)
+        alone_net, alone_hull, alone_outside = distances(by_itself, truth, completer, camera, rng)
         rows.append({"scene": seeds[1], "object": world.objects[i].name, "points_clutter": len(clutter),
                      "points_alone": len(by_itself), "stray_clutter": len(in_clutter[i + 1]) - len(clutter),
                      "stray_alone": len(alone[i + 1]) - len(by_itself), "network_clutter_mm": clutter_net,
-                     "hull_clutter_mm": clutter_hull, "network_alone_mm": alone_net, "hull_alone_mm": alone_hull})
+                     "hull_clutter_mm": clutter_hull, "network_alone_mm": alone_net, "hull_alone_mm": alone_hull,
+                     "outside_grid_clutter": clutter_outside, "outside_grid_alone": alone_outside})
     return rows
 
 
@@ -106,9 +110,10 @@ def main() -> None:
     parser.add_argument("--objects", default="val")
     parser.add_argument("--scenes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--model", default="completion", help="completion network: shipped name or .pt path")
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
-    completer, rng, rows = ShapeCompleter(), np.random.default_rng(args.seed), []
+    completer, rng, rows = ShapeCompleter(args.model), np.random.default_rng(args.seed), []
     camera = real_camera_pose(PAPER_CLUTTER_ANGLE_DEG)
     for s, objects in enumerate(tqdm(clutter_sets(load_objects(args.objects), args.scenes, args.seed, "box"),
                                      desc="clutter completion", unit="scene")):
@@ -119,7 +124,8 @@ def main() -> None:
     for line in summary["lines"]:
         print(line)
     with open(args.out, "w") as f:
-        json.dump({"objects": args.objects, "scenes": args.scenes, "seed": args.seed, "min_points": MIN_REGION_POINTS,
+        json.dump({"objects": args.objects, "scenes": args.scenes, "seed": args.seed, "model": args.model,
+                   "min_points": MIN_REGION_POINTS,
                    "summary": summary, "rows": rows}, f, indent=1)
 
 
@@ -129,10 +135,12 @@ def summarise(rows: list[dict]) -> dict:
     shown = np.array([r["points_clutter"] / r["points_alone"] for r in rows])
     for lo, hi in zip(SHOWN_BINS[:-1], SHOWN_BINS[1:]):
         groups[f"shown {lo:.1f}-{hi:.1f}" if np.isfinite(hi) else f"shown {lo:.1f}+"] = [r for r, v in zip(rows, shown) if lo <= v < hi]
-    keys = ("network_clutter_mm", "network_alone_mm", "hull_clutter_mm", "hull_alone_mm")
+    keys = ("network_clutter_mm", "network_alone_mm", "hull_clutter_mm", "hull_alone_mm", "outside_grid_clutter",
+            "outside_grid_alone")
     table = {g: {"objects": len(sel), **{k: finite_mean([r[k] for r in sel]) for k in keys}} for g, sel in groups.items() if sel}
     lines = [f"{g:16s} {t['objects']:4d} objects: network {t['network_clutter_mm']:.2f} mm in clutter, {t['network_alone_mm']:.2f} alone; "
-             f"hull {t['hull_clutter_mm']:.2f} / {t['hull_alone_mm']:.2f}" for g, t in table.items()]
+             f"hull {t['hull_clutter_mm']:.2f} / {t['hull_alone_mm']:.2f}; true surface outside the grid "
+             f"{100 * t['outside_grid_clutter']:.1f} / {100 * t['outside_grid_alone']:.1f} %" for g, t in table.items()]
     return {"groups": table, "lines": lines}
 
 
