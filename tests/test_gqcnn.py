@@ -1,5 +1,6 @@
 """The grasp network: image-grasp geometry, data shards, labels, training, shipped weights, policy."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -186,8 +187,14 @@ def test_generate_resumes_and_refuses_another_config(tmp_path):
     assert second["shards_written"] == 1
     data = gqcnn_data.load_shards(tmp_path)
     assert len(data["names"]) == len(names) and data["object"].max() < len(names)
-    with pytest.raises(ValueError, match="another configuration"):
+    with pytest.raises(ValueError, match=r"another configuration \(seed differ\)"):
         gqcnn_data.generate(_config(names, seed=5), tmp_path, workers=1)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())  # a folder made before some options existed:
+    defaults = {f.name: f.default for f in dataclasses.fields(config) if f.default is not dataclasses.MISSING}
+    older = {k: v for k, v in manifest["config"].items() if not (k in defaults and v == defaults[k])}
+    assert len(older) < len(manifest["config"])
+    (tmp_path / "manifest.json").write_text(json.dumps({"config": older}))
+    assert gqcnn_data.generate(config, tmp_path, workers=1)["shards_written"] == 0  # it resumes, the new options at their defaults
 
 
 def test_ray_path_matches_local(tmp_path):

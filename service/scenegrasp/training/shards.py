@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict
+from dataclasses import MISSING, asdict, fields
 from pathlib import Path
 from typing import Callable
 
@@ -37,8 +37,12 @@ def run(make_shard: Callable, config, n_shards: int, out: Path, desc: str, count
     out.mkdir(parents=True, exist_ok=True)
     manifest = out / "manifest.json"
     if manifest.exists():
-        if json.loads(manifest.read_text())["config"] != asdict(config):
-            raise ValueError(f"{out} holds a dataset made with another configuration; use a new --out folder")
+        defaults = {f.name: f.default for f in fields(config) if f.default is not MISSING}  # options newer than the folder
+        made, asked = defaults | json.loads(manifest.read_text())["config"], asdict(config)
+        differ = sorted(k for k in made.keys() | asked.keys() if made.get(k) != asked.get(k))
+        if differ:
+            raise ValueError(f"{out} holds a dataset made with another configuration ({', '.join(differ)} differ); "
+                             "use a new --out folder")
     else:
         manifest.write_text(json.dumps({"config": asdict(config)}, indent=1))
     todo = [k for k in range(n_shards) if not shard_path(out, k).exists()]
