@@ -10,5 +10,5 @@ VENV=${1:-.venv-serve}
 install_debs libusb-1.0-0 libgomp1 libgl1 libegl1 libx11-6  # what open3d's library links against
 venv_with_torch "$VENV"
 # the client on the same command line satisfies the server's scenegrasp-client requirement
-"$VENV/bin/pip" install -q ./client ".[serve]"
+"$VENV/bin/pip" install -q -c constraints.txt ./client ".[serve]"  # the tested versions
 echo "serve-only set-up done in $VENV"
