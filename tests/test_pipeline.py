@@ -487,9 +487,9 @@ def test_clutter_completion_sees_each_object_alone_where_it_lay():
     assert all(0.0 <= r[k] <= 1.0 for r in rows for k in ("outside_grid_alone", "outside_grid_clutter"))
     ball = trimesh.creation.icosphere(radius=0.04).apply_translation([0.0, 0.0, 0.04]).sample(3000)
     cap = ball[ball[:, 0] > 0.03]  # one side's edge: the grid framed on it cannot hold the far side
-    camera = real_camera_pose(45)
-    assert script.distances(ball, ball, ShapeCompleter(), camera, np.random.default_rng(0))[2] == 0.0
-    assert script.distances(cap, ball, ShapeCompleter(), camera, np.random.default_rng(0))[2] > 0.3
+    camera, completer = real_camera_pose(45), ShapeCompleter()
+    assert script.distances(ball, ball, completer, camera, np.random.default_rng(0))[2] == 0.0
+    assert script.distances(cap, ball, completer, camera, np.random.default_rng(0))[2] > 0.3
     assert all(np.allclose(world.object_pose(i), pose) for i, pose in before.items())
     summary = script.summarise([{**rows[0], "points_clutter": 10, "points_alone": 40}, {**rows[1], "points_clutter": 40, "points_alone": 40}])
     assert summary["groups"]["all"]["objects"] == 2

@@ -97,10 +97,11 @@ def render_partial(obj, object_pose: np.ndarray, camera_pose: np.ndarray, rng: n
     r0, r1 = int(max(np.floor(v.min()) - 8, 0)), int(min(np.ceil(v.max()) + 9, intr.height))
     roi = Intrinsics(intr.fx, intr.fy, intr.cx - c0, intr.cy - r0, max(c1 - c0, 1), max(r1 - r0, 1))
     clean, ids = raycast_depth(scene.raycaster, camera_pose, roi)
-    hidden_by = (ids >= 1) & (ids <= len(occluders))
-    own = (ids == 0) & ~binary_dilation(hidden_by, iterations=OCCLUDER_GUARD_PX) if occluders else np.ones(ids.shape, bool)
     depth = kinect_depth(clean, roi, rng)
-    pts = backproject(depth, roi)[(depth > 0) & own].astype(np.float64)
+    seen = depth > 0
+    if occluders:  # the object's own pixels, away from any occluder's
+        seen &= (ids == 0) & ~binary_dilation((ids >= 1) & (ids <= len(occluders)), iterations=OCCLUDER_GUARD_PX)
+    pts = backproject(depth, roi)[seen].astype(np.float64)
     world = transform_points(camera_pose, pts)
     keep = world[:, 2] > TABLE_MARGIN
     return PartialView(pts[keep], camera_pose, object_pose)

@@ -332,12 +332,12 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
     ``record`` the figures (and a fast-subset figure for the tests) go into the model card."""
     from scenegrasp.sim.objects import object_names
 
+    if record and occluders:
+        raise ValueError("a model card records the figures on objects alone: --record takes no --occluders")
     model, card = network.load(model_name)
     names = object_names(spec)
     config = CompletionDataConfig(objects=names, views_per_object=views_per_object, grid=model.grid, seed=seed,
                                   framing=model.framing, occluders=occluders)
-    if record and occluders:
-        raise ValueError("a model card records the figures on objects alone: --record takes no --occluders")
     with tempfile.TemporaryDirectory() as tmp:  # the synthesized test views are not kept beside the figures
         metrics, per_object, examples, summary = _score(model, config, Path(tmp), samples, workers)
     for m in ("network", "observed", "baseline"):
