@@ -195,6 +195,9 @@ def test_generate_resumes_and_refuses_another_config(tmp_path):
     assert len(older) < len(manifest["config"])
     (tmp_path / "manifest.json").write_text(json.dumps({"config": older}))
     assert gqcnn_data.generate(config, tmp_path, workers=1)["shards_written"] == 0  # it resumes, the new options at their defaults
+    (tmp_path / "manifest.json").write_text(json.dumps({"config": older | {"retired_option": 1}}))  # made by another version
+    with pytest.raises(ValueError, match=r"options this version does not know \(retired_option\)"):
+        gqcnn_data.generate(config, tmp_path, workers=1)
 
 
 def test_ray_path_matches_local(tmp_path):

@@ -27,7 +27,6 @@ Grids are stored bit-packed (np.packbits over the flattened C-order grid).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -197,11 +196,6 @@ KEYS = ("inputs", "targets", "origins", "voxel", "camera_poses", "object_poses",
 
 def load_pairs(folder: Path) -> dict[str, np.ndarray]:
     return shards.load(folder, KEYS, "datagen completion")
-
-
-def made_with(folder: Path) -> CompletionDataConfig:
-    """The config a dataset folder was made with (options it predates take their defaults)."""
-    return CompletionDataConfig(**json.loads((Path(folder) / "manifest.json").read_text())["config"])
 
 
 def unpack(packed: np.ndarray, grid: int) -> np.ndarray:

@@ -33,7 +33,8 @@ from scenegrasp.core.completion import network
 from scenegrasp.core.completion.complete import occupancy_mesh
 from scenegrasp.core.completion.voxel import FRAMINGS, Framing
 from scenegrasp.core.geometry import transform_points
-from scenegrasp.training.completion_data import ELEVATION, CompletionDataConfig, generate, load_pairs, made_with, unpack
+from scenegrasp.training.completion_data import ELEVATION, CompletionDataConfig, generate, load_pairs, unpack
+from scenegrasp.training.shards import made_with
 from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 CHAMFER_SAMPLES = 2000
@@ -86,7 +87,7 @@ def _train(config: CompletionTrainConfig, out: Path, name: str, report: Path | N
     data = load_pairs(Path(config.data))
     val = load_pairs(Path(config.val_data))
     grid = round(np.cbrt(data["inputs"].shape[1] * 8))
-    made, val_made = made_with(Path(config.data)), made_with(Path(config.val_data))
+    made, val_made = (made_with(Path(folder), CompletionDataConfig) for folder in (config.data, config.val_data))
     framing = made.framing
     if val_made.framing != framing:
         raise ValueError(f"{config.data} and {config.val_data} were framed differently ({framing}, "
@@ -243,16 +244,23 @@ def elevation_band(elevation: float) -> str:
     return f"{edges[k]}-{edges[k + 1]}"
 
 
-def _breakdown(views: list[dict], key: str) -> dict:
-    """Mean IoU and Chamfer of each method over the views grouped by ``key`` (family or band),
-    views without a distance (NaN: an empty completion) skipped in the means, and the number of
-    views in each group."""
+def _means(views: list[dict], methods) -> dict:
+    """Mean IoU and Chamfer of each of ``methods`` over ``views``, views without a distance (NaN:
+    an empty completion) skipped; NaN where none is left."""
+    return {m: {metric: finite_mean([v[m][metric] for v in views]) for metric in ("iou", "chamfer_mm")} for m in methods}
+
+
+def _group(views: list[dict], key: str) -> dict[str, list[dict]]:
+    """``views`` grouped by their ``key`` (family, elevation band, object), in first-seen order."""
     groups: dict[str, list[dict]] = {}
     for v in views:
         groups.setdefault(v[key], []).append(v)
-    return {g: {"views": len(rows), **{m: {metric: finite_mean([r[m][metric] for r in rows]) for metric in ("iou", "chamfer_mm")}
-                                       for m in rows[0]["methods"]}}
-            for g, rows in sorted(groups.items())}
+    return groups
+
+
+def _breakdown(views: list[dict], key: str) -> dict:
+    """_means of the views grouped by ``key`` (family or band), and the number of views in each group."""
+    return {g: {"views": len(rows), **_means(rows, rows[0]["methods"])} for g, rows in sorted(_group(views, key).items())}
 
 
 def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir: Path, samples: int,
@@ -267,15 +275,12 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
     rng = np.random.default_rng(config.seed)
     masks = torch.Generator().manual_seed(config.seed)  # the Monte-Carlo dropout masks
     methods = ("network", "observed", "baseline")
-    rows = {m: {"iou": [], "chamfer_mm": []} for m in methods}
-    per_object: dict[str, dict] = {}
     examples, views = [], []
     for k, name in enumerate(tqdm(data["names"], desc="eval completion", unit="object")):
         sel = np.flatnonzero(data["object"] == k)
         obj = load_any(str(name)) if len(sel) else None
         if obj is None:
             continue
-        stats = {m: {"iou": [], "chamfer_mm": []} for m in methods}
         for i in sel:
             framing = Framing(data["origins"][i], float(data["voxel"][i]), model.grid)
             cam = data["camera_poses"][i]
@@ -290,21 +295,17 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             observed_points = centres_world[observed.ravel()]
             hull = hull_to_table(observed_points)
             hull_grid = (Delaunay(hull.vertices).find_simplex(centres_world) >= 0).reshape(observed.shape)
-            view = {"family": family(str(name)), "elevation": elevation_band(elevation_deg(cam)), "methods": methods}
+            view = {"object": str(name), "family": family(str(name)), "elevation": elevation_band(elevation_deg(cam)),
+                    "methods": methods}
             for method, grid_pred, surface in (("network", pred, surface_samples(occupancy_mesh(mean, framing, cam), rng)),
                                                ("observed", observed, observed_points),
                                                ("baseline", hull_grid, surface_samples(hull, rng))):
                 view[method] = {"iou": float(iou(grid_pred[None], target[None])[0]), "chamfer_mm": chamfer_mm(surface, gt)}
-                for metric in ("iou", "chamfer_mm"):
-                    stats[method][metric].append(view[method][metric])
             views.append(view)
             if len(examples) < 6 and i == sel[0]:
                 examples.append((str(name), observed, pred, target))
-        per_object[str(name)] = {m: {key: float(np.nanmean(v)) for key, v in s.items()} for m, s in stats.items()}
-        for m in methods:
-            for key in rows[m]:
-                rows[m][key] += stats[m][key]
-    metrics = {m: {key: float(np.nanmean(v)) if v else float("nan") for key, v in r.items()} for m, r in rows.items()}
+    metrics = _means(views, methods)
+    per_object = {name: _means(rows, methods) for name, rows in _group(views, "object").items()}
     if views:
         metrics |= {"by_family": _breakdown(views, "family"), "by_elevation": _breakdown(views, "elevation")}
     return metrics, per_object, examples, summary

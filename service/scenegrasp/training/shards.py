@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import MISSING, asdict, fields
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Callable
 
@@ -37,9 +37,8 @@ def run(make_shard: Callable, config, n_shards: int, out: Path, desc: str, count
     out.mkdir(parents=True, exist_ok=True)
     manifest = out / "manifest.json"
     if manifest.exists():
-        defaults = {f.name: f.default for f in fields(config) if f.default is not MISSING}  # options newer than the folder
-        made, asked = defaults | json.loads(manifest.read_text())["config"], asdict(config)
-        differ = sorted(k for k in made.keys() | asked.keys() if made.get(k) != asked.get(k))
+        made, asked = asdict(made_with(out, type(config))), asdict(config)
+        differ = sorted(k for k in asked if made[k] != asked[k])  # both of type(config): the same keys
         if differ:
             raise ValueError(f"{out} holds a dataset made with another configuration ({', '.join(differ)} differ); "
                              "use a new --out folder")
@@ -57,6 +56,16 @@ def run(make_shard: Callable, config, n_shards: int, out: Path, desc: str, count
     seconds = time.perf_counter() - start
     return {"shards_written": len(todo), f"{unit}_written": rows, "seconds": round(seconds, 1),
             f"{unit}_per_s": round(rows / max(seconds, 1e-9), 1)}
+
+
+def made_with(folder: Path, config_type: type):
+    """The ``config_type`` (a dataclass) a dataset folder was made with; options newer than the
+    folder take their defaults. ValueError naming the options the folder has and ``config_type`` lacks."""
+    made = json.loads((Path(folder) / "manifest.json").read_text())["config"]
+    unknown = sorted(made.keys() - {f.name for f in fields(config_type)})
+    if unknown:
+        raise ValueError(f"{folder} was made with options this version does not know ({', '.join(unknown)})")
+    return config_type(**made)
 
 
 def _task(make_shard: Callable, config, shard: int) -> tuple[int, dict[str, np.ndarray]]:
