@@ -11,7 +11,15 @@ from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make
 from scenegrasp.core.geometry import is_rigid
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp, grasp_frames, top_down_pose
-from scenegrasp.core.grasping.ranking import TCP_OFFSET, ArmReach, completed_label, order_by_samples, rank, sample_support
+from scenegrasp.core.grasping.ranking import (
+    TCP_OFFSET,
+    ArmReach,
+    completed_label,
+    method_sample_order,
+    order_by_samples,
+    rank,
+    sample_support,
+)
 from scenegrasp.core.views import render_views, view_poses
 from scenegrasp.sim.cell import SIM_BASE
 
@@ -172,8 +180,13 @@ def test_order_by_samples_puts_supported_grasps_first():
     assert [g.quality for g in order_by_samples(grasps, support, "majority")] == [0.7, 0.9, 0.8, 0.6]
     label = np.array([0.3, 0.6, 0.5, 0.1])  # completed_label's: positive from analytic.POSITIVE_QUALITY on
     assert [g.quality for g in order_by_samples(grasps, label, "label")] == [0.8, 0.7, 0.9, 0.6]
+    for order in ("best", "default"):  # "default" is resolved per method before (method_sample_order)
+        with pytest.raises(ValueError, match=f"cannot order grasps by '{order}'"):
+            order_by_samples(grasps, support, order)
+    assert [method_sample_order("default", m) for m in ("stg", "sag", "baseline")] == ["label", "mean", "mean"]
+    assert method_sample_order("support", "sag") == "support" and method_sample_order("label", "baseline") == "mean"
     with pytest.raises(ValueError, match="unknown sample order 'best'"):
-        order_by_samples(grasps, support, "best")
+        method_sample_order("best", "stg")
 
 
 def test_checking_best_first_in_batches_keeps_the_answer_of_checking_all(reach, monkeypatch):
@@ -256,6 +269,8 @@ def test_plan_seeds_itself_and_leaves_its_answer_alone():
 
 
 def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_grasps(monkeypatch):
+    """The completion keeps its Monte-Carlo shapes; each sample order reorders the same grasps; by
+    default stg orders by the label on the completed shapes and sag by the mean shape alone."""
     from pathlib import Path
 
     from scenegrasp.core.completion.complete import SAMPLES, sample_meshes
@@ -264,7 +279,7 @@ def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_gra
     from scenegrasp.core.pipeline import GraspPipeline
 
     frame = Frame.load(Path(__file__).parent / "data" / "mustard_45.npz")
-    pipeline = GraspPipeline("cpu")
+    pipeline = GraspPipeline("cpu", sample_order="mean")
     located = locate(frame, frame.cell)
     region = segment(located.points, frame.camera_pose[:3, 3])[0]
     completion = pipeline.completer.complete([located.points[region]], frame.camera_pose, seed=3)[0]
@@ -282,8 +297,14 @@ def test_completion_keeps_its_samples_and_ordering_by_them_reorders_the_same_gra
     import scenegrasp.core.pipeline as pipeline_module  # the label order asks completed_label about the ranked grasps
 
     monkeypatch.setattr(pipeline_module, "completed_label", lambda grasps, scene, rng: np.arange(len(grasps)) == len(grasps) - 1)
-    only_last_positive = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
-    assert [g.quality for g in only_last_positive] == [g.quality for g in by_mean[-1:] + by_mean[:-1]]
+    for order in ("label", "default"):  # stg's own order is the label's (ranking.METHOD_SAMPLE_ORDERS)
+        pipeline.sample_order = order
+        only_last_positive = pipeline.plan(frame, "stg", max_grasps=8, seed=3).grasps
+        assert [g.quality for g in only_last_positive] == [g.quality for g in by_mean[-1:] + by_mean[:-1]]
+    pipeline.sample_order = "mean"
+    by_mean_sag = [g.quality for g in pipeline.plan(frame, "sag", max_grasps=8, seed=3).grasps]
+    pipeline.sample_order = "default"  # sag's own order is the mean shape's: the label is not asked
+    assert [g.quality for g in pipeline.plan(frame, "sag", max_grasps=8, seed=3).grasps] == by_mean_sag
     with pytest.raises(ValueError, match="unknown sample order 'best'"):
         GraspPipeline("cpu", sample_order="best")
 
@@ -372,7 +393,7 @@ def test_the_stg_sag_planner_asks_sag_only_when_stg_has_no_grasp_worth_trying():
 def test_the_true_shape_planner_grasps_the_true_mesh_whatever_the_camera_saw():
     """stg-true plans on the frame's true mesh at its true pose, not on what the camera saw: two
     cameras on one scene get the same grasps, each centred within the object's bounds; a frame
-    without the simulator's ground truth is refused by name."""
+    without the simulator's ground truth is refused by name. It loads no completion network."""
     from dataclasses import replace
 
     from scenegrasp.bench.planners import make_planner, true_meshes
@@ -385,6 +406,7 @@ def test_the_true_shape_planner_grasps_the_true_mesh_whatever_the_camera_saw():
     with DepthRenderer(world) as renderer:
         frames = [capture(world, renderer, real_camera_pose(angle), KINECT, np.random.default_rng(0)) for angle in (30, 90)]
     planner = make_planner("stg-true", [])
+    assert planner.pipeline.completer is None  # it completes nothing, so it loads no completion network
     first, second = planner.plan(frames[0]), planner.plan(frames[1])
     assert first and [g.pose.tolist() for g in first] == [g.pose.tolist() for g in second]
     low, high = true_meshes(frames[0], {}, "test")[0].bounds

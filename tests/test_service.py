@@ -206,6 +206,7 @@ def test_grpc_plan_health_and_reflection_agree_with_http(server, frame):
         assert np.allclose([p.x, p.y, p.z], h["pose"]["position_m"]) and np.isclose(g.quality, h["quality"])
         assert np.allclose(g.matrix, np.ravel(h["matrix"])) and g.view.name == h["view"]["name"] and np.isclose(g.width_m, h["width_m"])
     assert "complete" in answer.timings_ms and answer.model["completion"] == "completion"
+    assert answer.model["sample_order"] == http["model"]["sample_order"] == "stg:label,sag:mean"  # each method's order
 
 
 BAD_HTTP = [

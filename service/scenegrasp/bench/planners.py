@@ -153,13 +153,13 @@ class TrueShapePlanner(PipelinePlanner):
     bound: the views' noise and the network's choices differ). It sees the objects perception would with a perfect
     segmentation: those with MIN_REGION_POINTS or more of the located points under their label
     of the frame's true mask, grouped by touch as the pipeline groups regions. Its own
-    segmentation is always that mask, and it reorders by no samples (``sample_order`` "mean").
+    segmentation is always that mask, and it reorders by nothing (``sample_order`` "default" or "mean").
     It plans in the simulator's frame, which is SIM_CELL's cell frame (table z = 0)."""
 
     def __init__(self, name: str, objects: list[ObjectModel], seed: int = 0, **pipeline_options):
-        if pipeline_options.get("sample_order", "mean") != "mean":
-            raise ValueError(f"{name} has no Monte-Carlo samples to order by: use --sample-order mean")
-        super().__init__(name, name.removesuffix("-true"), seed=seed, **pipeline_options)
+        if pipeline_options.get("sample_order", "default") not in ("default", "mean"):
+            raise ValueError(f"{name} has no Monte-Carlo samples or completed shapes to order by: use --sample-order mean")
+        super().__init__(name, name.removesuffix("-true"), seed=seed, completion_model=None, **pipeline_options)
         self._objects = {o.name: o for o in objects}
 
     def visible(self, frame: Frame) -> tuple[dict, Located, list[np.ndarray]]:

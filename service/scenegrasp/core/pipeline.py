@@ -33,10 +33,12 @@ from scenegrasp.core.geometry import invert, is_identity, transform_points
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
 from scenegrasp.core.grasping.ranking import (
+    METHOD_SAMPLE_ORDERS,
     ArmReach,
     centres_of_mass,
     check_sample_order,
     completed_label,
+    method_sample_order,
     order_by_samples,
     rank,
     sample_support,
@@ -132,15 +134,18 @@ class GraspPipeline:
     cell a plan is made in when the plan names none (default: ``Cell()``, the world is the robot
     base frame and the table is estimated). ``sample_order`` (ranking.SAMPLE_ORDERS): how the
     ranked grasps of stg and sag are reordered by their support across the Monte-Carlo samples,
-    or by the analytic label on the completed shapes ("label"); "mean": not at all.
+    or by the analytic label on the completed shapes ("label"); "mean": not at all; "default", the
+    default: each method's own (ranking.METHOD_SAMPLE_ORDERS: label for stg, mean for sag).
     ``baseline_table_check``: the baseline drops grasps whose swept hand enters the table plane
     (the paper's baseline, the default, checks reach alone). ``segmentation``: "convexity"
     (perception.segment, the default) or "mask": the regions are the frame's ``segmask`` labels
-    (the simulator's true mask: the benchmark's measure of what segmentation costs)."""
+    (the simulator's true mask: the benchmark's measure of what segmentation costs).
+    ``completion_model`` None: no completion network is loaded (the grasp stages alone, for
+    callers that bring their own shapes to ``grasp_scene``)."""
 
     def __init__(self, device: str = "cpu", top_model: str = "top", all_model: str = "all",
-                 completion_model: str = "completion", cell: Cell | None = None, check_reach: bool = True,
-                 precision: str = DEFAULT_PRECISION, mc_samples: int | None = None, sample_order: str = "mean",
+                 completion_model: str | None = "completion", cell: Cell | None = None, check_reach: bool = True,
+                 precision: str = DEFAULT_PRECISION, mc_samples: int | None = None, sample_order: str = "default",
                  baseline_table_check: bool = False, segmentation: str = "convexity"):
         from scenegrasp.core.completion.complete import ShapeCompleter
         from scenegrasp.core.grasping.policy import GraspPolicy
@@ -152,11 +157,13 @@ class GraspPipeline:
             self.policies["all"] = GraspPolicy(all_model, device, self.precision)
         except FileNotFoundError:
             self.policies["all"] = self.policies["top"]
-        try:
-            self.completer = ShapeCompleter(completion_model, device, precision=self.precision,
-                                            **({"samples": mc_samples} if mc_samples else {}))
-        except FileNotFoundError:  # baseline still works; stg and sag say what is missing
-            self.completer = None
+        self.completer = None  # without it the baseline still works; stg and sag say what is missing
+        if completion_model is not None:
+            try:
+                self.completer = ShapeCompleter(completion_model, device, precision=self.precision,
+                                                **({"samples": mc_samples} if mc_samples else {}))
+            except FileNotFoundError:
+                pass
         self.cell = cell or Cell()
         self.check_reach = check_reach
         check_sample_order(sample_order)  # an unknown order fails here, not in a plan
@@ -167,7 +174,8 @@ class GraspPipeline:
         self.segmentation = segmentation
         self._arms: dict[str, ArmReach] = {}
         self.model = {"gqcnn_top": top_model, "gqcnn_all": all_model if self.policies["all"] is not self.policies["top"] else top_model,
-                      "completion": completion_model if self.completer is not None else "", "precision": self.precision}
+                      "completion": completion_model if self.completer is not None else "", "precision": self.precision,
+                      "sample_order": ",".join(f"{m}:{method_sample_order(sample_order, m)}" for m in METHOD_SAMPLE_ORDERS)}
         self.completion_model = completion_model
 
     def plan(self, frame: Frame, method: str = "stg", max_grasps: int = 10, seed: int = 0,
@@ -226,13 +234,14 @@ class GraspPipeline:
             diagnostics["candidates_per_view"][g.view] = diagnostics["candidates_per_view"].get(g.view, 0) + 1
         dropped: dict[str, list[Grasp]] = {}
         ranked = rank(grasps, scene, reach, max_grasps, centres=centres, dropped=dropped)
-        if method != "baseline" and self.sample_order != "mean" and ranked:
-            if self.sample_order == "label":
+        order = method_sample_order(self.sample_order, method)
+        if order != "mean" and ranked:
+            if order == "label":
                 support = completed_label(ranked, scene, np.random.default_rng(seed))
             else:
                 samples = {k: sample_meshes(completions[k], frame.camera_pose) for k in {g.object_id for g in ranked}}
                 support = sample_support(ranked, meshes, samples)
-            ranked = order_by_samples(ranked, support, self.sample_order)
+            ranked = order_by_samples(ranked, support, order)
         diagnostics["dropped_collision_count"], diagnostics["dropped_reach_count"] = len(dropped["collision"]), len(dropped["reach"])
         clock.lap("rank")
         if seen:

@@ -28,7 +28,10 @@ by quality, minus a centre-of-mass term where the object's shape is known.
   grasp's support, the share of its object's sampled shapes on which it holds (sample_support),
   and the grasps reordered by it (SAMPLE_ORDERS). Or ("label") by the analytic label itself on
   the completed mean shapes and the table (completed_label): the network's rating and the label
-  on the shape it was rendered from part most in clutter (docs/bench/closes_on_nothing).
+  on the shape it was rendered from part most in clutter (docs/bench/closes_on_nothing). STG
+  orders by the label unless told otherwise, SAG by the mean shape alone (METHOD_SAMPLE_ORDERS:
+  on three draws of 30 val clutter scenes the label order gave STG 3.4 points more per attempt,
+  and SAG nothing; docs/bench/sample_order).
 
 Why the kinematics are written here: the solver runs damped least squares from 14 seeds, for
 both twins of up to 80 grasps per request, i.e. a few thousand configurations per iteration.
@@ -58,8 +61,10 @@ IK_ITERATIONS = 60
 IK_DAMPING = 0.05
 COM_WEIGHT = 5.0  # quality per metre of grasp-centre distance from the object's centre of mass
 SIDE_VIEW_PENALTY = 0.15  # quality a grasp from a side view gives up against one from the top view (docs/bench/side_views)
-# by the mean shape's score alone; support first; held on most samples first; positive label on the mean shape first
-SAMPLE_ORDERS = ("mean", "support", "majority", "label")
+# each method's own (METHOD_SAMPLE_ORDERS); by the mean shape's score alone; support first; held on most samples
+# first; positive label on the mean shape first
+SAMPLE_ORDERS = ("default", "mean", "support", "majority", "label")
+METHOD_SAMPLE_ORDERS = {"stg": "label", "sag": "mean"}  # what "default" means for each method (docs/bench/sample_order)
 CHECK_BATCH = 2  # grasps checked per batch, in multiples of the grasps asked for ...
 MIN_CHECK_BATCH = 16  # ... and at least this many (each batch is one inverse-kinematics solve of 60 iterations)
 
@@ -302,16 +307,28 @@ def check_sample_order(order: str) -> None:
         raise ValueError(f"unknown sample order {order!r}: use one of {', '.join(SAMPLE_ORDERS)}")
 
 
+def method_sample_order(order: str, method: str) -> str:
+    """The order ``method`` ranks by when asked for ``order`` (SAMPLE_ORDERS): for stg and sag,
+    "default" is METHOD_SAMPLE_ORDERS' entry and any other order itself; a method without completed
+    shapes (the baseline) always "mean"."""
+    check_sample_order(order)
+    if method not in METHOD_SAMPLE_ORDERS:
+        return "mean"
+    return METHOD_SAMPLE_ORDERS[method] if order == "default" else order
+
+
 def order_by_samples(grasps: list[Grasp], support: np.ndarray, order: str) -> list[Grasp]:
-    """``grasps`` (in ranking's order) reordered by their ``support`` (G,) as ``order`` says
-    (SAMPLE_ORDERS): "mean" keeps them, "support" puts the best supported first (ties in
-    ranking's order), "majority" puts those held on more than half of the samples first, "label"
-    those whose completed_label is positive (analytic.POSITIVE_QUALITY) first (each part in
-    ranking's order). support: sample_support's shares, or completed_label's for "label"."""
+    """``grasps`` (in ranking's order) reordered by their ``support`` (G,) as ``order`` says (one of
+    SAMPLE_ORDERS but "default", which method_sample_order resolves first): "mean" keeps them,
+    "support" puts the best supported first (ties in ranking's order), "majority" puts those held
+    on more than half of the samples first, "label" those whose completed_label is positive
+    (analytic.POSITIVE_QUALITY) first (each part in ranking's order). support: sample_support's
+    shares, or completed_label's for "label"."""
     from scenegrasp.core.grasping.analytic import POSITIVE_QUALITY
 
-    check_sample_order(order)
     support = np.asarray(support, float)
-    key = {"mean": np.zeros(len(grasps)), "support": -support, "majority": -(support > 0.5).astype(float),
-           "label": -(support >= POSITIVE_QUALITY).astype(float)}[order]
-    return [grasps[i] for i in np.argsort(key, kind="stable")]
+    keys = {"mean": np.zeros(len(grasps)), "support": -support, "majority": -(support > 0.5).astype(float),
+            "label": -(support >= POSITIVE_QUALITY).astype(float)}
+    if order not in keys:
+        raise ValueError(f"cannot order grasps by {order!r}: use one of {', '.join(keys)}")
+    return [grasps[i] for i in np.argsort(keys[order], kind="stable")]
