@@ -301,6 +301,14 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from scenegrasp.bench.compare import compare_files, describe
+
+    result = compare_files([Path(f) for f in args.runs], args.planner, args.planner_b)
+    print(json.dumps(result, indent=1) if args.json else describe(result))
+    return 0
+
+
 def cmd_demo(args) -> int:
     from scenegrasp.demo import run_demo
 
@@ -394,6 +402,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--completion", default=None, metavar="MODEL",
                    help="time shape completion and meshing (T = 10) with this model instead, on --objects")
     p.set_defaults(func=cmd_speed)
+
+    p = sub.add_parser("compare", help="compare two benchmark runs of one planner on the same scenes, paired (bench/compare.py)")
+    p.add_argument("runs", nargs="+", metavar="RESULTS",
+                   help="results files in pairs, the first run then the second; clutter runs may give several pairs (draws), pooled")
+    p.add_argument("--planner", default="stg", help="the planner compared")
+    p.add_argument("--planner-b", default=None, help="the planner in the second file of each pair (default: --planner)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("serve", help="serve the planner over HTTP and gRPC")
     p.add_argument("--http-port", type=int, default=8000)
