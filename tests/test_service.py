@@ -97,8 +97,14 @@ def test_http_plan_answers_the_wire_contract(server, frame, method):
         assert np.allclose(quat_xyzw(m[:3, :3]), g["pose"]["orientation_xyzw"])
         assert 0 < g["width_m"] <= MAX_OPENING and 0 <= g["quality"] <= 1
         assert np.linalg.norm(m[:2, 3]) < 0.15  # on the brick, near the workspace centre
-    scores = [g["score"] for g in a["grasps"]]  # ranked by quality minus the centre-of-mass term
-    assert scores == sorted(scores, reverse=True) and all(g["score"] <= g["quality"] + 1e-9 for g in a["grasps"])
+    labels = [g["completed_label"] for g in a["grasps"]]  # stg orders by it first (model.sample_order), the others not
+    assert all(0 <= v <= 1 for v in labels) if method == "stg" else labels == [None] * len(labels)
+    positive = [method == "stg" and v >= 0.5 for v in labels]
+    assert positive == sorted(positive, reverse=True)
+    for part in (True, False):  # each part ranked by quality minus the centre-of-mass term
+        scores = [g["score"] for g, p in zip(a["grasps"], positive) if p == part]
+        assert scores == sorted(scores, reverse=True)
+    assert all(g["score"] <= g["quality"] + 1e-9 for g in a["grasps"])
     stages = {"filter", "segment", "grasp", "rank", "total"} | ({"complete", "render"} if method != "baseline" else set())
     assert stages <= set(a["timings_ms"])
     views = {(g["view"]["kind"], g["view"]["name"]) for g in a["grasps"]}
@@ -205,6 +211,12 @@ def test_grpc_plan_health_and_reflection_agree_with_http(server, frame):
         p = g.pose.position_m
         assert np.allclose([p.x, p.y, p.z], h["pose"]["position_m"]) and np.isclose(g.quality, h["quality"])
         assert np.allclose(g.matrix, np.ravel(h["matrix"])) and g.view.name == h["view"]["name"] and np.isclose(g.width_m, h["width_m"])
+        assert g.HasField("completed_label") and np.isclose(g.completed_label, h["completed_label"])  # stg orders by it
+    positive = [h["completed_label"] >= 0.5 for h in http["grasps"]]  # analytic.POSITIVE_QUALITY
+    assert positive == sorted(positive, reverse=True)  # positives first, then by score within each part
+    for part in (True, False):
+        scores = [h["score"] for h, p in zip(http["grasps"], positive) if p == part]
+        assert scores == sorted(scores, reverse=True)
     assert "complete" in answer.timings_ms and answer.model["completion"] == "completion"
     assert answer.model["sample_order"] == http["model"]["sample_order"] == "stg:label,sag:mean"  # each method's order
 
@@ -313,6 +325,7 @@ def test_robot_client_executes_a_planned_grasp_in_the_simulated_world(server, fr
         answer = client.plan(frame.depth, frame.K, frame.camera_pose, method="stg", max_grasps=5)
         client.close()
         assert answer.grasps and answer.timings_ms["total"] > 0
+        assert all(0 <= g.completed_label <= 1 for g in answer.grasps)  # stg's label on its completed scene, both transports
         assert {"id", "point_count", "centroid_m", "bounds_min_m", "bounds_max_m"} == set(answer.objects[0])
         world = single_object_scene(load_objects("ycb:061_foam_brick")[0], 0)
         result = execute_first_feasible(SimAdapter(world), answer.grasps, min_quality=0.0)

@@ -25,7 +25,9 @@ from scipy.spatial.transform import Rotation
 @dataclass
 class PlannedGrasp:
     """pose (4, 4) TCP-to-world; width (m) jaw opening before closing; quality in [0, 1]; score:
-    what the planner ranked the grasps by (quality minus a centre-of-mass term for stg and sag)."""
+    quality minus a centre-of-mass term for stg and sag; completed_label: the analytic label on the
+    completed scene in [0, 1] where the planner ordered by it (stg: those with 0.5 or more come
+    first, each part by score), else None."""
 
     pose: np.ndarray
     width: float
@@ -33,6 +35,7 @@ class PlannedGrasp:
     object_id: int
     view: str
     score: float
+    completed_label: float | None = None
 
 
 @dataclass
@@ -127,7 +130,7 @@ def _xyz(v) -> list[float]:
 
 def _grasps(items) -> list[PlannedGrasp]:
     return [PlannedGrasp(np.asarray(g["matrix"], float).reshape(4, 4), float(g["width_m"]), float(g["quality"]),
-                         int(g["object_id"]), str(g["view"]["name"]), float(g["score"])) for g in items]
+                         int(g["object_id"]), str(g["view"]["name"]), float(g["score"]), g.get("completed_label")) for g in items]
 
 
 class PlannerClient:
@@ -219,8 +222,8 @@ class PlannerClient:
             a = self._stub.Plan(request, timeout=self.timeout_s, metadata=self._metadata)
         except grpc.RpcError as exc:
             raise _grpc_error(exc) from None
-        grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width_m, g.quality, g.object_id, g.view.name, g.score)
-                  for g in a.grasps]
+        grasps = [PlannedGrasp(np.asarray(g.matrix, float).reshape(4, 4), g.width_m, g.quality, g.object_id, g.view.name, g.score,
+                               g.completed_label if g.HasField("completed_label") else None) for g in a.grasps]
         objects = [{"id": o.id, "point_count": o.point_count, "centroid_m": _xyz(o.centroid_m), "bounds_min_m": _xyz(o.bounds_min_m),
                     "bounds_max_m": _xyz(o.bounds_max_m)} for o in a.objects]
         diagnostics = MessageToDict(a.diagnostics, preserving_proto_field_name=True, always_print_fields_with_no_presence=True)

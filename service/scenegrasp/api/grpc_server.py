@@ -124,7 +124,8 @@ def _response(answer: dict) -> planner_pb2.PlanResponse:
                                 orientation_xyzw=planner_pb2.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
         grasps.append(planner_pb2.Grasp(pose=pose, matrix=np.asarray(g["matrix"]).ravel().tolist(), width_m=g["width_m"],
                                         quality=g["quality"], score=g["score"], object_id=g["object_id"],
-                                        view=planner_pb2.View(kind=VIEW_KINDS.get(g["view"]["kind"], 0), name=g["view"]["name"])))
+                                        view=planner_pb2.View(kind=VIEW_KINDS.get(g["view"]["kind"], 0), name=g["view"]["name"]),
+                                        completed_label=g["completed_label"]))
     objects = [planner_pb2.ObjectFound(id=o["id"], point_count=o["point_count"], centroid_m=vector(o["centroid_m"]),
                                        bounds_min_m=vector(o["bounds_min_m"]), bounds_max_m=vector(o["bounds_max_m"]))
                for o in answer["objects"]]

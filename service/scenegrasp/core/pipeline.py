@@ -238,6 +238,7 @@ class GraspPipeline:
         if order != "mean" and ranked:
             if order == "label":
                 support = completed_label(ranked, scene, np.random.default_rng(seed))
+                ranked = [replace(g, completed_label=float(s)) for g, s in zip(ranked, support)]
             else:
                 samples = {k: sample_meshes(completions[k], frame.camera_pose) for k in {g.object_id for g in ranked}}
                 support = sample_support(ranked, meshes, samples)

@@ -13,7 +13,9 @@ from scenegrasp.core.geometry import make_pose, quat_xyzw
 class Grasp:
     """pose: (4, 4) TCP-to-world (z approach, y closing axis); width: jaw opening (m);
     quality in [0, 1]; object_id: index of the object it targets (-1 if unknown); view: where it
-    came from; score: what ranking ordered it by (grasping/ranking.py; the quality until ranked)."""
+    came from; score: what ranking ordered it by (grasping/ranking.py; the quality until ranked);
+    completed_label: the analytic label on the completed scene in [0, 1], where the method's
+    sample order asked for it (ranking.completed_label; None elsewhere)."""
 
     pose: np.ndarray
     width: float
@@ -21,13 +23,15 @@ class Grasp:
     object_id: int = -1
     view: str = ""
     score: float | None = None
+    completed_label: float | None = None
 
     def to_dict(self) -> dict:
         """The wire contract's grasp (v2 names; docs/conventions.md)."""
         return {"pose": {"position_m": self.pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(self.pose[:3, :3]).tolist()},
                 "matrix": self.pose.tolist(), "width_m": float(self.width), "quality": float(self.quality),
                 "score": float(self.quality if self.score is None else self.score), "object_id": int(self.object_id),
-                "view": {"kind": view_kind(self.view), "name": self.view}}
+                "view": {"kind": view_kind(self.view), "name": self.view},
+                "completed_label": None if self.completed_label is None else float(self.completed_label)}
 
 
 def view_kind(name: str) -> str:
