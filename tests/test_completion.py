@@ -204,7 +204,8 @@ def test_shipped_weights_reproduce_their_card():
 @pytest.mark.filterwarnings("error")  # a group without any distance is NaN, not numpy's empty-mean warning
 def test_breakdowns_group_the_views_and_skip_a_missing_distance():
     def view(family, band, chamfer):
-        return {"family": family, "elevation": band, "methods": ("network",), "network": {"iou": 0.5, "chamfer_mm": chamfer}}
+        return {"family": family, "elevation": band, "network": {"iou": 0.5, "chamfer_mm": chamfer},
+                **{m: {"iou": 0.0, "chamfer_mm": 9.0} for m in ("observed", "baseline")}}
 
     views = [view("shape_box", "20-40", 2.0), view("shape_box", "80-90", 4.0), view("random", "80-90", float("nan"))]
     by_family = completion_train._breakdown(views, "family")

@@ -38,6 +38,7 @@ from scenegrasp.training.shards import made_with
 from scenegrasp.training.steps import BestEpoch, LossLog, finish, flushing_denormals, optimiser_step, provenance
 
 CHAMFER_SAMPLES = 2000
+METHODS = ("network", "observed", "baseline")  # the completion, the observed voxels alone, the hull extruded to the table
 ELEVATION_BANDS_DEG = (round(np.degrees(ELEVATION[0])), 40, 60, 80, round(np.degrees(ELEVATION[1])))  # the breakdown's bands, deg
 
 
@@ -165,7 +166,7 @@ def write_card_markdown(card: dict, path: Path) -> None:
     if t:
         lines += [f"- Test, YCB `{t['objects']}` ({t['views_per_object']} real-camera views per object, seed {t['seed']}, "
                   f"T = {t['samples']}):", "", "| completion | IoU | Chamfer (mm) |", "|---|---|---|"]
-        lines += [f"| {m} | {t[m]['iou']:.3f} | {t[m]['chamfer_mm']:.2f} |" for m in ("network", "observed", "baseline")]
+        lines += [f"| {m} | {t[m]['iou']:.3f} | {t[m]['chamfer_mm']:.2f} |" for m in METHODS]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -244,10 +245,10 @@ def elevation_band(elevation: float) -> str:
     return f"{edges[k]}-{edges[k + 1]}"
 
 
-def _means(views: list[dict], methods) -> dict:
-    """Mean IoU and Chamfer of each of ``methods`` over ``views``, views without a distance (NaN:
-    an empty completion) skipped; NaN where none is left."""
-    return {m: {metric: finite_mean([v[m][metric] for v in views]) for metric in ("iou", "chamfer_mm")} for m in methods}
+def _means(views: list[dict]) -> dict:
+    """Mean IoU and Chamfer of each of METHODS over ``views``, views without a distance (NaN: an
+    empty completion) skipped; NaN where none is left."""
+    return {m: {metric: finite_mean([v[m][metric] for v in views]) for metric in ("iou", "chamfer_mm")} for m in METHODS}
 
 
 def _group(views: list[dict], key: str) -> dict[str, list[dict]]:
@@ -260,7 +261,7 @@ def _group(views: list[dict], key: str) -> dict[str, list[dict]]:
 
 def _breakdown(views: list[dict], key: str) -> dict:
     """_means of the views grouped by ``key`` (family or band), and the number of views in each group."""
-    return {g: {"views": len(rows), **_means(rows, rows[0]["methods"])} for g, rows in sorted(_group(views, key).items())}
+    return {g: {"views": len(rows), **_means(rows)} for g, rows in sorted(_group(views, key).items())}
 
 
 def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir: Path, samples: int,
@@ -274,7 +275,6 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
     data = load_pairs(data_dir)
     rng = np.random.default_rng(config.seed)
     masks = torch.Generator().manual_seed(config.seed)  # the Monte-Carlo dropout masks
-    methods = ("network", "observed", "baseline")
     examples, views = [], []
     for k, name in enumerate(tqdm(data["names"], desc="eval completion", unit="object")):
         sel = np.flatnonzero(data["object"] == k)
@@ -295,8 +295,7 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             observed_points = centres_world[observed.ravel()]
             hull = hull_to_table(observed_points)
             hull_grid = (Delaunay(hull.vertices).find_simplex(centres_world) >= 0).reshape(observed.shape)
-            view = {"object": str(name), "family": family(str(name)), "elevation": elevation_band(elevation_deg(cam)),
-                    "methods": methods}
+            view = {"object": str(name), "family": family(str(name)), "elevation": elevation_band(elevation_deg(cam))}
             for method, grid_pred, surface in (("network", pred, surface_samples(occupancy_mesh(mean, framing, cam), rng)),
                                                ("observed", observed, observed_points),
                                                ("baseline", hull_grid, surface_samples(hull, rng))):
@@ -304,8 +303,8 @@ def _score(model: network.CompletionNet, config: CompletionDataConfig, data_dir:
             views.append(view)
             if len(examples) < 6 and i == sel[0]:
                 examples.append((str(name), observed, pred, target))
-    metrics = _means(views, methods)
-    per_object = {name: _means(rows, methods) for name, rows in _group(views, "object").items()}
+    metrics = _means(views)
+    per_object = {name: _means(rows) for name, rows in _group(views, "object").items()}
     if views:
         metrics |= {"by_family": _breakdown(views, "family"), "by_elevation": _breakdown(views, "elevation")}
     return metrics, per_object, examples, summary
@@ -341,7 +340,7 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
                                   framing=model.framing, occluders=occluders)
     with tempfile.TemporaryDirectory() as tmp:  # the synthesized test views are not kept beside the figures
         metrics, per_object, examples, summary = _score(model, config, Path(tmp), samples, workers)
-    for m in ("network", "observed", "baseline"):
+    for m in METHODS:
         metrics[m]["per_object"] = {n: per_object[n][m] for n in per_object}
     metrics |= {"model": str(model_name), "objects": spec, "views_per_object": views_per_object, "occluders": occluders,
                 "samples": samples, "seed": seed, "views": summary.get("pairs_written"), "datagen": summary}
@@ -353,14 +352,14 @@ def evaluate_objects(model_name: str, spec: str, out: Path, seed: int = 1, views
         check_objects = ",".join(names[:CHECK["objects"]])
         check = fast_check(model_name, check_objects, CHECK["seed"], CHECK["views_per_object"], samples)
         card["test"] = {"objects": spec, "views_per_object": views_per_object, "seed": seed, "samples": samples,
-                        **{m: {key: round(metrics[m][key], 4) for key in ("iou", "chamfer_mm")} for m in ("network", "observed", "baseline")}}
+                        **{m: {key: round(metrics[m][key], 4) for key in ("iou", "chamfer_mm")} for m in METHODS}}
         card["check"] = {"objects": check_objects, "seed": CHECK["seed"], "views_per_object": CHECK["views_per_object"],
                          "samples": samples, "network_iou": check["network"]["iou"],
                          "network_chamfer_mm": check["network"]["chamfer_mm"]}
         path = checkpoint.resolve(model_name).with_suffix(".json")
         path.write_text(json.dumps(card, indent=1))
         write_card_markdown(card, path.with_suffix(".md"))
-    return {m: {key: metrics[m][key] for key in ("iou", "chamfer_mm")} for m in ("network", "observed", "baseline")}
+    return {m: {key: metrics[m][key] for key in ("iou", "chamfer_mm")} for m in METHODS}
 
 
 def _plot_per_object(per_object: dict, path: Path, title: str) -> None:
@@ -372,7 +371,7 @@ def _plot_per_object(per_object: dict, path: Path, title: str) -> None:
     names = list(per_object)
     fig, ax = plt.subplots(figsize=(max(6, 0.5 * len(names)), 4))
     x = np.arange(len(names))
-    for k, m in enumerate(("network", "observed", "baseline")):
+    for k, m in enumerate(METHODS):
         ax.bar(x + (k - 1) * 0.27, [per_object[n][m]["chamfer_mm"] for n in names], 0.27, label=m)
     ax.set_xticks(x, [n[:18] for n in names], rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("Chamfer distance (mm), lower is better")
