@@ -13,7 +13,7 @@ from scenegrasp.core.completion import network
 from scenegrasp.core.completion.complete import occupancy_mesh
 from scenegrasp.core.completion.voxel import CENTRE_FRACTION, FILL, FRAMINGS, GRID, Framing, inside_convex_pieces
 from scenegrasp.core.geometry import camera_on_sphere, transform_points
-from scenegrasp.sim.objects import make_primitive
+from scenegrasp.sim.objects import ObjectModel, make_primitive
 from scenegrasp.training import completion_data, completion_train
 
 
@@ -95,8 +95,28 @@ def test_occluders_hide_part_of_the_object_and_touch_nothing():
         assert not manager.in_collision_single(m), f"mesh {k} touches one placed before it"
         manager.add_object(str(k), m)
     assert all(abs(m.bounds[0, 2]) < 1e-6 for m in placed)
+    small, big = (ObjectModel(f"box_{size}", dented_box(size), 0.1) for size in (0.03, 0.2))
+    for seed in range(4):  # set down at the target's centre, one box lies inside the other crossing no face
+        big_target = big.mesh.copy().apply_translation([0, 0, 0.04])  # from 1 cm under the table to 9 cm over it
+        inside = completion_data.place_occluders(big_target, [small], 1, 0.0, np.random.default_rng(seed))[0]
+        assert not big_target.contains(inside.vertices).any(), "an occluder left inside the target"
+        small_target = small.mesh.copy().apply_translation([0, 0, 0.03])  # 2.25 to 3.75 cm over the table
+        around = completion_data.place_occluders(small_target, [big], 1, 0.0, np.random.default_rng(seed))[0]
+        assert not around.contains(small_target.vertices).any(), "an occluder left around the target"
     with pytest.raises(ValueError, match="0 or more, got -1"):
         completion_data.CompletionDataConfig(objects=["primitive_0003"], occluders=-1)
+
+
+def dented_box(size: float) -> trimesh.Trimesh:
+    """A box ``size`` x ``size`` x ``size`` / 2 m with one top vertex pressed in: not convex, so fcl
+    checks it as triangles (a BVH), which report surfaces that cross and not a mesh inside another."""
+    mesh = trimesh.creation.box([size, size, size / 2]).subdivide()
+    top = np.flatnonzero(np.isclose(mesh.vertices[:, 2], size / 4))
+    vertices = mesh.vertices.copy()
+    vertices[top[np.argmax(np.abs(vertices[top, :2]).sum(axis=1))], 2] -= size / 20
+    mesh.vertices = vertices
+    assert not mesh.is_convex and mesh.is_watertight
+    return mesh
 
 
 def test_mc_dropout_samples_differ_while_their_mean_is_stable():

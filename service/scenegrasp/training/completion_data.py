@@ -13,9 +13,10 @@ surface passes through.
 With ``occluders`` k > 0 each view also has 0 to k other objects of the same shard (train objects
 too) on the table beside the target, the first on the camera's side (its azimuth within
 OCCLUDER_SPREAD of the camera's), each pushed out from the target in OCCLUDER_STEP steps until it
-touches nothing placed before it (fcl, trimesh's collision manager; fcl reports surfaces that cross,
-so an occluder wholly inside the target, or around it, counts as free where it starts: 2 of 600
-val placements). The input is the target's own pixels (the ray caster's geometry ids, as the
+touches nothing placed before it: no surface crosses (fcl, trimesh's collision manager) and
+neither bounding box holds the other's whole (fcl reports only surfaces that cross, so an occluder
+wholly inside the target, or around it, had counted as free where it starts: 2 of 600 val
+placements before this check). The input is the target's own pixels (the ray caster's geometry ids, as the
 simulator's true mask labels them), less those within OCCLUDER_GUARD_PX steps up, down, left or
 right of an occluder's (the sensor model reads depth at jittered pixels, so an edge pixel may carry
 the occluder's depth); the target is still the whole object. Views that draw no occluder keep
@@ -109,12 +110,17 @@ def render_partial(obj, object_pose: np.ndarray, camera_pose: np.ndarray, rng: n
 def place_occluders(target: trimesh.Trimesh, others: list, count: int, camera_azimuth: float,
                     rng: np.random.Generator) -> list[trimesh.Trimesh]:
     """World-frame meshes of ``count`` objects drawn from ``others`` in random stable poses, set
-    down beside the world-frame ``target`` with no surface crossing its or each other's (see the module)."""
+    down beside the world-frame ``target``, touching neither it nor each other (see the module)."""
     from trimesh.collision import CollisionManager
 
     placed, manager = [], CollisionManager()
     manager.add_object("target", target)
     centre = target.bounds.mean(axis=0)
+
+    def touching(mesh: trimesh.Trimesh) -> bool:
+        return manager.in_collision_single(mesh) or any(_holds(a.bounds, b.bounds) for p in (target, *placed)
+                                                        for a, b in ((p, mesh), (mesh, p)))
+
     for n in range(count):
         other = others[rng.integers(len(others))]
         rot = rotation_z(rng.uniform(0, 2 * np.pi)) @ random_stable_rotation(other, rng)
@@ -122,11 +128,17 @@ def place_occluders(target: trimesh.Trimesh, others: list, count: int, camera_az
         azimuth = camera_azimuth + rng.uniform(-1, 1) * OCCLUDER_SPREAD * (1 if n == 0 else 2)
         outward = np.array([np.sin(azimuth), -np.cos(azimuth), 0.0])  # camera_on_sphere's azimuth convention
         mesh.apply_translation([*(centre[:2] - mesh.bounds.mean(axis=0)[:2]), 0.0])
-        while manager.in_collision_single(mesh):
+        while touching(mesh):
             mesh.apply_translation(OCCLUDER_STEP * outward)
         manager.add_object(f"occluder_{n}", mesh)
         placed.append(mesh)
     return placed
+
+
+def _holds(outer: np.ndarray, inner: np.ndarray) -> bool:
+    """Whether the bounding box ``outer`` (2, 3) m holds the box ``inner`` (2, 3) whole, to 1 um
+    (both rest on the table, z = 0 up to rounding)."""
+    return bool(np.all(outer[0] <= inner[0] + 1e-6) and np.all(inner[1] <= outer[1] + 1e-6))
 
 
 def complete_occupancy(obj, view: PartialView, framing: Framing, rng: np.random.Generator) -> np.ndarray:
