@@ -10,23 +10,25 @@ import pytest
 from scenegrasp.bench.compare import compare_files
 from scenegrasp.cli import main
 
-CLUTTER_COLUMNS = ["planner", "object", "scene", "attempt", "success", "reason"]
+CLUTTER_COLUMNS = ["planner", "object", "scene", "attempt", "success", "reason", "quality"]
 SCENE_OBJECTS = [["a", "b"], ["c", "d"], ["e", "f"]]
 
 
 def clutter_file(path, outcomes: list[list[bool]], compact: bool = True, scene_objects=SCENE_OBJECTS):
-    """A clutter results file of planner stg: ``outcomes[scene]`` its attempts in order."""
-    rows = [["stg", "x", s, k, ok, "held" if ok else "dropped while lifting"]
-            for s, scene in enumerate(outcomes) for k, ok in enumerate(scene)]
+    """A clutter results file of planner stg: ``outcomes[scene]`` its attempts in order (True held,
+    False a failed grasp, None no grasp proposed); ``compact``: docs/bench's layout, else results.json's."""
+    rows = [["stg", "x", s, k, bool(ok), "held" if ok else "dropped while lifting" if ok is False else "no grasp proposed",
+             0.9 if ok is not None else None] for s, scene in enumerate(outcomes) for k, ok in enumerate(scene)]
     meta = {"objects": "val", "seed": 0, "mode": "box", "scenes": len(outcomes), "n_objects": 2, "scene_objects": scene_objects}
     trials = {"trial_columns": CLUTTER_COLUMNS, "trials": rows} if compact else {
-        "kind": "clutter", "trials": [dict(zip(CLUTTER_COLUMNS, r)) for r in rows]}
+        "kind": "clutter", "trials": [dict(zip(CLUTTER_COLUMNS[:-1], r), grasp=None if r[-1] is None else {"quality": r[-1]})
+                                      for r in rows]}
     path.write_text(json.dumps({"meta": meta, **trials}))
     return path
 
 
 def test_clutter_runs_compare_per_attempt_scene_by_scene_in_either_layout(tmp_path):
-    a = clutter_file(tmp_path / "a.json", [[True, False, True], [False, False], [True, True]])
+    a = clutter_file(tmp_path / "a.json", [[True, False, True], [None, False], [True, True]])
     b = clutter_file(tmp_path / "b.json", [[True, True], [True, False, True], [True, True]], compact=False)
     result = compare_files([a, b], "stg")
     assert (result["attempts_a"], result["attempts_b"]) == (7, 7)
@@ -34,6 +36,7 @@ def test_clutter_runs_compare_per_attempt_scene_by_scene_in_either_layout(tmp_pa
     assert np.isclose(result["difference"], 2 / 7)
     assert np.isclose(result["clearance_a"], np.mean([1, 0, 1])) and np.isclose(result["clearance_b"], 1)
     assert (result["scenes_better"], result["scenes_worse"]) == (2, 0)
+    assert (result["executed_a"], result["executed_b"]) == (6, 7) and np.isclose(result["per_executed_a"], 4 / 6)
     low, high = result["interval"]
     assert low <= result["difference"] <= high
     assert compare_files([a, b], "stg") == result  # the bootstrap is seeded

@@ -6,7 +6,8 @@
   Wilcoxon signed-rank test over the objects' rates.
 - Clutter (``bench clutter``): paired scene by scene; several draws (pairs of files) pool into one
   comparison, each draw's scenes kept apart. Per-attempt success (held / attempts, pooled over the
-  scenes) and clearance in each run; the difference per attempt with a 95 % percentile-bootstrap
+  scenes), per executed grasp (VGN's GSR: attempts that tried a grasp; a refusal costs a look, a
+  failed grasp about 10 s on a robot) and clearance in each run; the difference per attempt with a 95 % percentile-bootstrap
   interval that resamples scenes (BOOTSTRAP_RESAMPLES, seeded: the same files give the same
   interval); scenes better and worse by their per-attempt rate, and a two-sided Wilcoxon test over
   those rates.
@@ -85,6 +86,11 @@ def check_same_scenes(meta_a: dict, meta_b: dict, names: tuple[str, str]) -> Non
         raise ValueError(f"{names[0]} and {names[1]} were run on other scenes ({', '.join(differ)} differ)")
 
 
+def executed(trial: dict) -> bool:
+    """Whether a clutter attempt tried a grasp (results.json keeps its ``grasp``, the compact files its ``quality``)."""
+    return trial.get("grasp", trial.get("quality")) is not None
+
+
 def compare_clutter(draws: list[tuple[list[dict], list[dict], int]], seed: int = 0) -> dict:
     """Run ``b`` against run ``a`` of one planner over paired clutter scenes. ``draws``: (a's
     attempts, b's attempts, objects per scene) for each draw. Rates are pooled over attempts; the
@@ -103,8 +109,12 @@ def compare_clutter(draws: list[tuple[list[dict], list[dict], int]], seed: int =
     resampled = held_b[picks].sum(1) / tried_b[picks].sum(1) - held_a[picks].sum(1) / tried_a[picks].sum(1)
     rate_a, rate_b = held_a / tried_a, held_b / tried_b
     tail = (1 - CONFIDENCE) / 2
+    tried = [[t for a, b, _ in draws for t in (a, b)[k] if executed(t)] for k in (0, 1)]
+    per_executed = [sum(bool(t["success"]) for t in run) / len(run) if run else None for run in tried]
     return {"kind": "clutter", "scenes": len(counts), "attempts_a": int(tried_a.sum()), "attempts_b": int(tried_b.sum()),
             "per_attempt_a": float(held_a.sum() / tried_a.sum()), "per_attempt_b": float(held_b.sum() / tried_b.sum()),
+            "executed_a": len(tried[0]), "executed_b": len(tried[1]),
+            "per_executed_a": per_executed[0], "per_executed_b": per_executed[1],
             "clearance_a": float(np.mean(held_a / placed)), "clearance_b": float(np.mean(held_b / placed)),
             "difference": float(held_b.sum() / tried_b.sum() - held_a.sum() / tried_a.sum()),
             "interval": [float(np.quantile(resampled, tail)), float(np.quantile(resampled, 1 - tail))],
@@ -140,6 +150,10 @@ def compare_files(paths: list[Path], planner: str, planner_b: str | None = None)
     return compare_clutter(draws)
 
 
+def _percent(rate: float | None) -> str:
+    return "-" if rate is None else f"{100 * rate:.1f} %"
+
+
 def describe(result: dict) -> str:
     """One paragraph of ``result`` (compare_single's or compare_clutter's) in the docs' words."""
     if result["kind"] == "single":
@@ -150,6 +164,8 @@ def describe(result: dict) -> str:
     low, high = (100 * x for x in result["interval"])
     return (f"{result['scenes']} scenes: per attempt {100 * result['per_attempt_a']:.1f} % ({result['attempts_a']}) -> "
             f"{100 * result['per_attempt_b']:.1f} % ({result['attempts_b']}), {100 * result['difference']:+.1f} points, "
-            f"{100 * CONFIDENCE:.0f} % interval over scenes {low:+.1f} to {high:+.1f}; clearance "
+            f"{100 * CONFIDENCE:.0f} % interval over scenes {low:+.1f} to {high:+.1f}; per executed grasp "
+            f"{_percent(result['per_executed_a'])} ({result['executed_a']}) -> {_percent(result['per_executed_b'])} "
+            f"({result['executed_b']}); clearance "
             f"{100 * result['clearance_a']:.1f} -> {100 * result['clearance_b']:.1f} %; {result['scenes_better']} scenes "
             f"better, {result['scenes_worse']} worse (two-sided Wilcoxon p = {result['wilcoxon_p']:.2g})")
