@@ -94,7 +94,7 @@ def executed(trial: dict) -> bool:
 def compare_clutter(draws: list[tuple[list[dict], list[dict], int]], seed: int = 0) -> dict:
     """Run ``b`` against run ``a`` of one planner over paired clutter scenes. ``draws``: (a's
     attempts, b's attempts, objects per scene) for each draw. Rates are pooled over attempts; the
-    interval resamples the scenes of all draws together."""
+    interval resamples the scenes of all draws together, drawn from ``seed``."""
     counts = []  # per scene: attempts and held in a, then in b, and objects placed
     for a, b, n_objects in draws:
         for s in sorted({t["scene"] for t in a} | {t["scene"] for t in b}):
