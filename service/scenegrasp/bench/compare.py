@@ -154,12 +154,16 @@ def _percent(rate: float | None) -> str:
     return "-" if rate is None else f"{100 * rate:.1f} %"
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def describe(result: dict) -> str:
     """One paragraph of ``result`` (compare_single's or compare_clutter's) in the docs' words."""
     if result["kind"] == "single":
         return (f"{result['trials']} trials, {result['objects']} objects: {100 * result['success_a']:.1f} -> "
-                f"{100 * result['success_b']:.1f} %, {result['trials_won']} trials won, {result['trials_lost']} lost; "
-                f"{result['objects_better']} objects better, {result['objects_worse']} worse "
+                f"{100 * result['success_b']:.1f} %, {_count(result['trials_won'], 'trial')} won, {result['trials_lost']} lost; "
+                f"{_count(result['objects_better'], 'object')} better, {result['objects_worse']} worse "
                 f"(two-sided Wilcoxon p = {result['wilcoxon_p']:.2g})")
     low, high = (100 * x for x in result["interval"])
     return (f"{result['scenes']} scenes: per attempt {100 * result['per_attempt_a']:.1f} % ({result['attempts_a']}) -> "
@@ -167,5 +171,5 @@ def describe(result: dict) -> str:
             f"{100 * CONFIDENCE:.0f} % interval over scenes {low:+.1f} to {high:+.1f}; per executed grasp "
             f"{_percent(result['per_executed_a'])} ({result['executed_a']}) -> {_percent(result['per_executed_b'])} "
             f"({result['executed_b']}); clearance "
-            f"{100 * result['clearance_a']:.1f} -> {100 * result['clearance_b']:.1f} %; {result['scenes_better']} scenes "
+            f"{100 * result['clearance_a']:.1f} -> {100 * result['clearance_b']:.1f} %; {_count(result['scenes_better'], 'scene')} "
             f"better, {result['scenes_worse']} worse (two-sided Wilcoxon p = {result['wilcoxon_p']:.2g})")
