@@ -15,6 +15,7 @@ import requests
 from scenegrasp.api.server import loopback_server
 from scenegrasp.core.checkpoint import WEIGHTS_DIR
 from scenegrasp.core.geometry import is_rigid, quat_xyzw
+from scenegrasp.core.grasping.analytic import POSITIVE_QUALITY
 from scenegrasp.core.hand import MAX_OPENING
 from scenegrasp.sim.cell import SIM_BASE, SIM_CELL
 
@@ -84,6 +85,16 @@ def test_health_metrics_and_docs(server):
     assert PlanRequestModel.model_validate(request["examples"][0]).method == "stg"
 
 
+def assert_best_first(grasps: list[dict]) -> None:
+    """The answer's order (docs/conventions.md): grasps whose completed_label is positive first
+    (stg's label order), then the rest, each part by score."""
+    positive = [g["completed_label"] is not None and g["completed_label"] >= POSITIVE_QUALITY for g in grasps]
+    assert positive == sorted(positive, reverse=True)
+    for part in (True, False):  # each part ranked by quality minus the centre-of-mass term
+        scores = [g["score"] for g, p in zip(grasps, positive) if p == part]
+        assert scores == sorted(scores, reverse=True)
+
+
 @pytest.mark.parametrize("method", ["baseline", "stg", "sag"])
 def test_http_plan_answers_the_wire_contract(server, frame, method):
     r = _post(server, _npy(frame.depth), _body(frame, method=method))
@@ -99,11 +110,7 @@ def test_http_plan_answers_the_wire_contract(server, frame, method):
         assert np.linalg.norm(m[:2, 3]) < 0.15  # on the brick, near the workspace centre
     labels = [g["completed_label"] for g in a["grasps"]]  # stg orders by it first (model.sample_order), the others not
     assert all(0 <= v <= 1 for v in labels) if method == "stg" else labels == [None] * len(labels)
-    positive = [method == "stg" and v >= 0.5 for v in labels]
-    assert positive == sorted(positive, reverse=True)
-    for part in (True, False):  # each part ranked by quality minus the centre-of-mass term
-        scores = [g["score"] for g, p in zip(a["grasps"], positive) if p == part]
-        assert scores == sorted(scores, reverse=True)
+    assert_best_first(a["grasps"])
     assert all(g["score"] <= g["quality"] + 1e-9 for g in a["grasps"])
     stages = {"filter", "segment", "grasp", "rank", "total"} | ({"complete", "render"} if method != "baseline" else set())
     assert stages <= set(a["timings_ms"])
@@ -212,11 +219,7 @@ def test_grpc_plan_health_and_reflection_agree_with_http(server, frame):
         assert np.allclose([p.x, p.y, p.z], h["pose"]["position_m"]) and np.isclose(g.quality, h["quality"])
         assert np.allclose(g.matrix, np.ravel(h["matrix"])) and g.view.name == h["view"]["name"] and np.isclose(g.width_m, h["width_m"])
         assert g.HasField("completed_label") and np.isclose(g.completed_label, h["completed_label"])  # stg orders by it
-    positive = [h["completed_label"] >= 0.5 for h in http["grasps"]]  # analytic.POSITIVE_QUALITY
-    assert positive == sorted(positive, reverse=True)  # positives first, then by score within each part
-    for part in (True, False):
-        scores = [h["score"] for h, p in zip(http["grasps"], positive) if p == part]
-        assert scores == sorted(scores, reverse=True)
+    assert_best_first(http["grasps"])
     assert "complete" in answer.timings_ms and answer.model["completion"] == "completion"
     assert answer.model["sample_order"] == http["model"]["sample_order"] == "stg:label,sag:mean"  # each method's order
 
