@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from scenegrasp.core.completion.voxel import FRAMINGS
+from scenegrasp.core.frame import SEGMENTATIONS
 from scenegrasp.core.grasping.ranking import SAMPLE_ORDERS
 from scenegrasp.core.precision import DEFAULT_PRECISION
 from scenegrasp_client.robot_loop import CAMERA_MODES
@@ -378,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline-table-check", action="store_true",
                    help="single, clutter: the baseline (fcgqcnn) drops grasps whose swept hand enters the table plane "
                         "(default: reach alone, the paper's baseline)")
-    p.add_argument("--segmentation", default="convexity",
+    p.add_argument("--segmentation", default="convexity", choices=SEGMENTATIONS,
                    help="single, clutter: the pipeline planners' regions: convexity (perception's segmentation) or mask "
                         "(the simulator's true instance mask: what segmentation costs)")
     p.add_argument("--remember-failures", action="store_true",

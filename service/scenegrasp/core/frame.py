@@ -20,6 +20,7 @@ from scenegrasp.core.camera import Intrinsics
 from scenegrasp.core.cell import Cell
 from scenegrasp.core.geometry import is_rigid
 
+SEGMENTATIONS = ("convexity", "mask")  # the pipeline's regions: perception.segment's, or the frame's segmask (perception.mask_regions)
 MAX_MEDIAN_DEPTH = 20.0  # m: a median reading beyond this is millimetres sent as metres
 
 

@@ -47,7 +47,6 @@ NORMAL_WEIGHT = 0.02  # m per unit of normal difference in the supervoxel distan
 CONCAVITY = 0.0  # concave connections stronger than this are cut (unitless: normal difference along the step)
 MIN_SEGMENT_POINTS = 200  # points; smaller segments join the neighbour they touch most (_absorb_small)
 MIN_REGION_POINTS = 60
-SEGMENTATIONS = ("convexity", "mask")  # the pipeline's regions: segment's, or the frame's instance mask (mask_regions)
 NESTED_FRACTION = 0.5
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from scenegrasp.core.cell import Cell
 from scenegrasp.core.completion.complete import Completion, sample_meshes, spread_at
 from scenegrasp.core.debug_scene import glb, planner_scene
-from scenegrasp.core.frame import Frame
+from scenegrasp.core.frame import SEGMENTATIONS, Frame
 from scenegrasp.core.geometry import invert, is_identity, transform_points
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp
@@ -43,7 +43,7 @@ from scenegrasp.core.grasping.ranking import (
     rank,
     sample_support,
 )
-from scenegrasp.core.perception import SEGMENTATIONS, Located, locate, mask_regions, segment, touching_groups
+from scenegrasp.core.perception import Located, locate, mask_regions, segment, touching_groups
 from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 from scenegrasp.core.views import render_views
 
