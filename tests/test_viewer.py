@@ -32,20 +32,24 @@ def glb_node_names(glb: bytes) -> list[str]:
     return [n.get("name", "") for n in json.loads(glb[20:20 + length])["nodes"]]
 
 
-@pytest.fixture(scope="module")
-def debug_answer():
+def plan_mustard(server, method: str, debug: bool) -> dict:
+    """The answer to a plan of the mustard bottle at 45 deg (tests/data), five grasps at most."""
     frame = Frame.load(DATA / "mustard_45.npz")
     buf = io.BytesIO()
     np.save(buf, frame.depth)
     K, pose = frame.K, frame.camera_pose
     body = {"intrinsics": {"fx_px": K[0, 0], "fy_px": K[1, 1], "cx_px": K[0, 2], "cy_px": K[1, 2]},
             "camera_pose": {"position_m": pose[:3, 3].tolist(), "orientation_xyzw": quat_xyzw(pose[:3, :3]).tolist()},
-            "method": "sag", "max_grasps": 5, "options": {"debug": True}, "cell": frame.cell.to_dict()}
+            "method": method, "max_grasps": 5, "options": {"debug": True} if debug else {}, "cell": frame.cell.to_dict()}
+    return requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", buf.getvalue())},
+                         data={"request": json.dumps(body)}, timeout=120).json()
+
+
+@pytest.fixture(scope="module")
+def debug_answer():
     with loopback_server(timeout_s=180, keep_debug=5) as server:
-        plain = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", buf.getvalue())},
-                              data={"request": json.dumps(body | {"options": {}})}, timeout=120).json()
-        answer = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", buf.getvalue())},
-                               data={"request": json.dumps(body)}, timeout=120).json()
+        plain = plan_mustard(server, "sag", debug=False)
+        answer = plan_mustard(server, "sag", debug=True)
         yield server, answer, plain
 
 
@@ -59,6 +63,23 @@ def test_debug_answer_carries_the_scene_with_named_layers(debug_answer):
     d = answer["diagnostics"]
     assert ("dropped_collision" in names) == (d["dropped_collision_count"] > 0) and ("dropped_reach" in names) == (d["dropped_reach_count"] > 0)
     assert [g["pose"] for g in answer["grasps"]] == [g["pose"] for g in plain["grasps"]]  # debug changes no grasp
+
+
+def test_debug_grasp_names_carry_each_grasp_s_score_and_completed_label(debug_answer):
+    """STG's grasps carry their completed label into the scene's names (the viewer shows it on
+    hover), SAG's have none; the names follow the answer's order."""
+    server, sag, _ = debug_answer
+    stg = plan_mustard(server, "stg", debug=True)
+
+    def expected(answer: dict) -> list[str]:
+        return [f"grasp_{i}_score_{round(100 * g['score'])}" + ("" if g["completed_label"] is None else f"_label_{round(100 * g['completed_label'])}")
+                for i, g in enumerate(answer["grasps"])]
+
+    for answer in (stg, sag):
+        names = glb_node_names(base64.b64decode(answer["debug_glb_base64"]))
+        assert [n for n in names if n.startswith("grasp_")] == expected(answer)
+    assert stg["grasps"] and all(g["completed_label"] is not None for g in stg["grasps"])
+    assert all(g["completed_label"] is None for g in sag["grasps"])
 
 
 def test_debug_scene_is_in_the_world_frame_of_the_answer(debug_answer):

@@ -11,8 +11,10 @@ toggle them:
     object_K                the completed mesh of region K, coloured by the Monte-Carlo samples'
                             spread (blue: the samples agree, red: they disagree)
     camera_NAME             each virtual view (top, side0..) as a frustum (lines)
-    grasp_I_score_S         a kept grasp (rank I, ranking score S in hundredths: no dots, which
-                            glTF loaders strip from names): the open gripper, red (low score) to green
+    grasp_I_score_S[_label_L]
+                            a kept grasp (rank I, ranking score S and, where the answer has one, its
+                            completed_label L, both in hundredths: no dots, which glTF loaders strip
+                            from names): the open gripper, red (low score) to green
     dropped_STAGE           the candidates dropped by ``collision`` or ``reach`` (grey, dark grey), among
                             those checked (ranking stops checking once max_grasps have passed)
     robot_base_x|y|z        the robot base frame's axes, 20 cm (x red, y green, z blue)
@@ -97,8 +99,9 @@ def planner_scene(points: np.ndarray, labels: np.ndarray, table_plane: np.ndarra
         scene.add_geometry(_lines(_frustum(pose, intr), (255, 200, 0)), node_name=f"camera_{name}", geom_name=f"camera_{name}")
     for i, g in enumerate(grasps):
         score = g.quality if g.score is None else g.score
+        label = "" if g.completed_label is None else f"_label_{round(100 * g.completed_label)}"
         scene.add_geometry(_lines(gripper_segments(g.pose, g.width), _score_colour(score)),
-                           node_name=f"grasp_{i}_score_{round(100 * score)}", geom_name=f"grasp_{i}")
+                           node_name=f"grasp_{i}_score_{round(100 * score)}{label}", geom_name=f"grasp_{i}")
     for stage, dropped_grasps in dropped.items():
         if dropped_grasps:  # one node per stage: a SAG plan drops a hundred or more
             segments = np.concatenate([gripper_segments(g.pose, g.width) for g in dropped_grasps])

@@ -1,6 +1,7 @@
 // The scene the planner saw (core/debug_scene.py) in three.js: the last answers that asked for
-// debug (GET answers), or a GLB dropped on the view; a checkbox per layer; a grasp's name and
-// score under the mouse. The loaded node names go into #nodes and body[data-loaded], for tests.
+// debug (GET answers), or a GLB dropped on the view; a checkbox per layer; a grasp's name, score
+// and completed label (where the answer has one) under the mouse. The loaded node names go into
+// #nodes and body[data-loaded], for tests.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
@@ -120,8 +121,9 @@ renderer.domElement.addEventListener('pointermove', (e) => {
   const hit = raycaster.intersectObjects(grasps, true)[0];
   let node = hit ? hit.object : null;
   while (node && node.parent !== root) node = node.parent;
-  const score = node ? node.name.match(/_score_(-?\d+)$/) : null;
-  document.getElementById('hover').textContent = node ? (score ? `${node.name.split('_score_')[0]}, score ${(score[1] / 100).toFixed(2)}` : node.name) : '';
+  const named = node ? node.name.match(/^(.*)_score_(-?\d+)(?:_label_(-?\d+))?$/) : null;
+  const label = named && named[3] !== undefined ? `, completed label ${(named[3] / 100).toFixed(2)}` : '';
+  document.getElementById('hover').textContent = node ? (named ? `${named[1]}, score ${(named[2] / 100).toFixed(2)}${label}` : node.name) : '';
 });
 
 function frame() {
