@@ -260,8 +260,12 @@ def test_http_bad_input_names_the_field(server, frame, case, depth, override, st
 def test_http_bad_json_oversize_and_timeout(server, frame):
     r = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", _npy(frame.depth))}, data={"request": "{not json"})
     assert r.status_code == 422 and r.json()["error"]["field"].startswith("request")
-    r = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", _npy(frame.depth))})
-    assert r.status_code == 422  # the request part is missing
+    r = requests.post(f"{server['url']}/v2/plan", files={"depth": ("d.npy", _npy(frame.depth))}, headers={"x-request-id": "no-part"})
+    assert r.status_code == 422 and r.json() == {"error": {"field": "request", "message": "Field required"}, "request_id": "no-part"}
+    r = requests.post(f"{server['url']}/v2/plan", data={"request": json.dumps(_body(frame))})
+    assert r.status_code == 422 and r.json()["error"]["field"] == "depth"  # FastAPI's own check, in the documented body
+    r = requests.post(f"{server['url']}/v2/plan", data=b"xx", headers={"content-type": "multipart/form-data"})
+    assert r.status_code == 400 and r.json()["error"]["field"] == "body", r.text  # a multipart body without its boundary
     big = b"\x93NUMPY" + bytes(70 * 2**20)
     r = _post(server, big, _body(frame))
     assert r.status_code == 413
@@ -466,6 +470,38 @@ def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):
     assert _queue_metrics(small_server)["scenegrasp_queue_depth"] == 0
 
 
+def test_a_plan_whose_http_caller_hung_up_is_not_run(small_server, frame):
+    """While a SAG plan of a 6-object clutter frame runs, a second request (timeout_s 600, so the
+    server's deadline never fires) is queued and its caller hangs up after a quarter of such a
+    plan: the server notices the closed connection and drops the queued plan (counted as
+    cancelled) before the worker is free."""
+    from scenegrasp.bench.latency import scene_frames
+
+    clutter = scene_frames()["clutter"]
+
+    def slow_plan():
+        return _post(small_server, _npy(clutter.depth), _body(clutter, method="sag"))
+
+    t0 = time.perf_counter()
+    assert slow_plan().status_code == 200
+    patience_s = max(0.05, (time.perf_counter() - t0) / 4)
+    cancelled = 'scenegrasp_plans_not_run_total{reason="cancelled"}'
+    before = _queue_metrics(small_server).get(cancelled, 0.0)
+    with ThreadPoolExecutor(1) as pool:
+        slow = pool.submit(slow_plan)
+        _wait_until_queued(small_server, 1)
+        with requests.Session() as session, pytest.raises(requests.exceptions.ReadTimeout):
+            session.post(f"{small_server['url']}/v2/plan", files={"depth": ("d.npy", _npy(frame.depth))},
+                         data={"request": json.dumps(_body(frame, options={"timeout_s": 600}))}, timeout=(10, patience_s))
+        end = time.monotonic() + 10
+        while _queue_metrics(small_server).get(cancelled, 0.0) < before + 1 and time.monotonic() < end:
+            time.sleep(0.05)
+        dropped_while_busy = not slow.done()
+        assert slow.result().status_code == 200
+    assert _queue_metrics(small_server).get(cancelled, 0.0) == before + 1 and dropped_while_busy
+    assert _queue_metrics(small_server)["scenegrasp_queue_depth"] == 0
+
+
 def test_the_client_surfaces_a_full_queue_with_its_retry_time(small_server, frame):
     """Six SAG plans at once through the robot client against a queue of two, over gRPC and HTTP:
     the refused ones raise PlannerError RESOURCE_EXHAUSTED / 429 carrying the server's wait
@@ -535,6 +571,8 @@ def test_a_token_guards_every_route_but_liveness_and_grpc_runs_over_tls(frame, t
         wrong = requests.post(f"{server['url']}/v2/plan", headers={"Authorization": "Bearer nope"}, files={"depth": ("d.npy", _npy(frame.depth))},
                               data={"request": json.dumps(_body(frame))})
         assert wrong.status_code == 401
+        big = _post(server, b"\x93NUMPY" + bytes(70 * 2**20), _body(frame))
+        assert big.status_code == 401  # the token is asked for before the upload's size (or the queue) is
         assert PlannerClient(server["url"], token="s3cret-token").plan(frame.depth, frame.K, frame.camera_pose).grasps
         root = cert.read_bytes()
         with pytest.raises(PlannerError) as err:

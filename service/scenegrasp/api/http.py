@@ -19,10 +19,12 @@ import uuid
 from pathlib import Path
 
 from fastapi import FastAPI, File, Form, Request, UploadFile
+from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import generate_latest
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from scenegrasp.api.errors import CallerGone, Outcome, Overloaded, outcome_of, token_matches
 from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, TooLarge, decode_depth, parse_request_json
@@ -37,6 +39,7 @@ PLAN_BODY = {"required": True, "content": {"multipart/form-data": {
         "depth": {"type": "string", "format": "binary", "description": ".npy float32 metres, or a 16-bit PNG of millimetres"},
         "request": {"$ref": "#/components/schemas/PlanRequestModel"}}},
     "encoding": {"request": {"contentType": "application/json"}}}}}
+PLAN_PATHS = ("/v2/plan", "/v1/plan")
 DISCONNECT_POLL_S = 0.25  # s, how often a waiting request checks that its caller is still there
 VIEWER_DIR = Path(__file__).resolve().parent / "viewer"  # the /viewer page, three.js vendored (scripts/vendor_three.sh)
 
@@ -65,40 +68,63 @@ async def _answer(http_request: Request, future, timeout_s: float) -> dict:
             raise TimeoutError if loop.time() >= deadline else CallerGone()
 
 
+class FrontGate:
+    """What every request passes before any route, in this order: the token (401; /healthz
+    excepted), the declared size of the upload (413), and, for a plan, room in the queue (429 with
+    Retry-After, before the upload is read). Pure ASGI, not ``@app.middleware``: Starlette's
+    BaseHTTPMiddleware hides a client's disconnect from ``Request.is_disconnected``, so the plan
+    of a caller who hung up would still run (tests/test_service.py checks that it does not)."""
+
+    def __init__(self, app, service: PlannerService, token: str | None):
+        self.app, self.service, self.token = app, service, token
+
+    async def __call__(self, scope, receive, send):
+        refusal = self._refusal(Request(scope)) if scope["type"] == "http" else None
+        await (self.app if refusal is None else refusal)(scope, receive, send)
+
+    def _refusal(self, request: Request) -> JSONResponse | None:
+        request_id = request.headers.get("x-request-id", "")
+        if request.url.path != "/healthz" and not token_matches(self.token, request.headers.get("authorization")):
+            self.service.observe("http", "unknown", "unauthenticated", 0.0)
+            return _error(401, "authorization", "send the server's token: Authorization: Bearer TOKEN", request_id,
+                          {"WWW-Authenticate": "Bearer"})
+        length = request.headers.get("content-length")
+        try:
+            if length and length.isdigit() and int(length) > MAX_UPLOAD_BYTES + 1024 * 1024:
+                raise TooLarge("depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}")
+            if request.method == "POST" and request.url.path in PLAN_PATHS:
+                self.service.check_room()
+        except (TooLarge, Overloaded) as exc:
+            outcome = outcome_of(exc, request_id)
+            self.service.observe("http", "unknown", outcome.label, 0.0)
+            return _refusal(outcome, request_id)
+        return None
+
+
 def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
     """The app; with ``token`` every route but /healthz wants ``Authorization: Bearer TOKEN`` (else 401)."""
     app = FastAPI(title="scenegrasp", version="0.1.0",
                   description="6-DoF grasps for a Franka Panda from one depth image, beyond top grasps through scene completion")
 
-    @app.middleware("http")
-    async def authenticate(request: Request, call_next):
-        if request.url.path != "/healthz" and not token_matches(token, request.headers.get("authorization")):
-            service.observe("http", "unknown", "unauthenticated", 0.0)
-            return _error(401, "authorization", "send the server's token: Authorization: Bearer TOKEN",
-                          request.headers.get("x-request-id", ""), {"WWW-Authenticate": "Bearer"})
-        return await call_next(request)
+    app.add_middleware(FrontGate, service=service, token=token)
 
-    @app.middleware("http")
-    async def refuse_when_full(request: Request, call_next):
-        """A full queue refuses a plan before its upload is read (errors.Overloaded: 429, Retry-After)."""
-        if request.method == "POST" and request.url.path in ("/v2/plan", "/v1/plan"):
-            try:
-                service.check_room()
-            except Overloaded as exc:
-                outcome = outcome_of(exc, request.headers.get("x-request-id", ""))
-                service.observe("http", "unknown", outcome.label, 0.0)
-                return _refusal(outcome, "")
-        return await call_next(request)
+    @app.exception_handler(RequestValidationError)
+    async def missing_part(request: Request, exc: RequestValidationError):
+        """A multipart part missing or unreadable (FastAPI's own check, before run_plan): 422 in the
+        documented error body, naming the part."""
+        first = exc.errors()[0] if exc.errors() else {}
+        field = ".".join(str(p) for p in first.get("loc", ())[1:]) or "body"
+        service.observe("http", "unknown", "invalid", 0.0)
+        return _error(422, field, first.get("msg", "invalid request"), request.headers.get("x-request-id", ""))
 
-    @app.middleware("http")
-    async def limit_upload(request: Request, call_next):
-        length = request.headers.get("content-length")
-        if length and length.isdigit() and int(length) > MAX_UPLOAD_BYTES + 1024 * 1024:
-            request_id = request.headers.get("x-request-id", "")
-            outcome = outcome_of(TooLarge("depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}"), request_id)
-            service.observe("http", "unknown", outcome.label, 0.0)
-            return _refusal(outcome, request_id)
-        return await call_next(request)
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException):
+        """Starlette's and FastAPI's own refusals (a body that is not multipart, an unknown route, a
+        wrong method) in the documented error body."""
+        if request.url.path in PLAN_PATHS:
+            service.observe("http", "unknown", "invalid", 0.0)
+        return _error(exc.status_code, "body" if exc.status_code == 400 else "", str(exc.detail),
+                      request.headers.get("x-request-id", ""), getattr(exc, "headers", None))
 
     @app.get("/healthz")
     async def healthz():
