@@ -305,6 +305,7 @@ def test_grpc_bad_input_and_deadline(server, frame):
         with pytest.raises(grpc.RpcError) as err:
             stub.Plan(_grpc_request(frame), timeout=0.01)
         assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+        assert stub.Plan(_grpc_request(frame)).grasps  # no deadline at all (grpcurl's default): the server's own
     assert server["proc"].poll() is None
 
 
@@ -420,6 +421,26 @@ def _wait_until_queued(server, plans: int, timeout_s: float = 10.0) -> None:
     while _queue_metrics(server)["scenegrasp_queue_depth"] < plans:
         assert time.monotonic() < end, f"fewer than {plans} plans admitted after {timeout_s} s"
         time.sleep(0.01)
+
+
+def test_a_full_queue_refuses_before_it_reads_the_request_over_both_transports(small_server, frame):
+    """With the queue full (two SAG plans of a 6-object clutter frame), a request whose camera
+    pose is no rotation is refused for the queue, not for its pose, over HTTP (429) and gRPC
+    (RESOURCE_EXHAUSTED): neither front door reads it first."""
+    from scenegrasp.bench.latency import scene_frames
+    from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
+
+    clutter = scene_frames()["clutter"]
+    bad_pose = {"camera_pose": {"position_m": [0, 0, 1], "orientation_xyzw": [0, 0, 0, 0]}}
+    with ThreadPoolExecutor(2) as pool, grpc.insecure_channel(small_server["grpc"]) as channel:
+        slow = [pool.submit(_post, small_server, _npy(clutter.depth), _body(clutter, method="sag")) for _ in range(2)]
+        _wait_until_queued(small_server, 2)
+        assert _post(small_server, _npy(frame.depth), _body(frame, **bad_pose)).status_code == 429
+        with pytest.raises(grpc.RpcError) as err:
+            planner_pb2_grpc.GraspPlannerStub(channel).Plan(_grpc_request(frame, camera_pose=planner_pb2.Pose()), timeout=30)
+        assert err.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED, err.value.details()
+        assert [f.result().status_code for f in slow] == [200, 200]
+    assert _post(small_server, _npy(frame.depth), _body(frame, **bad_pose)).status_code == 422  # with room, the pose is named
 
 
 def test_plans_whose_caller_gave_up_are_not_run(small_server, frame):

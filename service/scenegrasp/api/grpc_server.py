@@ -1,7 +1,8 @@
 """The gRPC front door: scenegrasp.v2.GraspPlanner/Plan, the standard health service, reflection.
 
 Thin: it turns the protobuf request into the same validated request model as HTTP, queues it on
-the service's workers and waits at most until the call's deadline. Status codes come from
+the service's workers and waits at most until the call's deadline (a call without one gets
+``options.timeout_s``'s default, 60 s, as an HTTP request does). Status codes come from
 api/errors.py: INVALID_ARGUMENT with a message that names the field (and the field as
 ``google.rpc.BadRequest`` details), RESOURCE_EXHAUSTED when the queue is full (with
 ``google.rpc.RetryInfo``: when to try again), UNAVAILABLE while the
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
 import time
 from concurrent import futures
 
@@ -142,6 +144,14 @@ def _response(answer: dict) -> planner_pb2.PlanResponse:
                                     debug_glb=answer.get("debug_glb", b""))
 
 
+def _deadline_s(context, model) -> float:
+    """Seconds left of the RPC's deadline; a call with none gets ``options.timeout_s``'s default,
+    as an HTTP request without one. (With no deadline, grpc's ``time_remaining`` is about 9e18 s,
+    beyond what Python can wait for: ``threading.TIMEOUT_MAX``.)"""
+    remaining = context.time_remaining()
+    return model.options.timeout_s if remaining is None or remaining >= threading.TIMEOUT_MAX else remaining
+
+
 class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
     def __init__(self, service: PlannerService):
         self.service = service
@@ -150,10 +160,14 @@ class GraspPlannerServicer(planner_pb2_grpc.GraspPlannerServicer):
         t0 = time.perf_counter()
         method, request_id = METHODS.get(request.method, "unknown"), ""
         try:
+            self.service.check_room()  # a full queue refuses before the depth is decoded, as over HTTP
             model = _request_model(request)
-            request_id, future = self.service.submit(_depth(request.depth), model, "grpc", deadline_s=context.time_remaining())
-            context.add_callback(future.cancel)  # the RPC ended (cancelled, expired): a queued plan never starts
-            answer = future.result(timeout=context.time_remaining())
+            deadline_s = _deadline_s(context, model)
+            end = time.monotonic() + deadline_s
+            request_id, future = self.service.submit(_depth(request.depth), model, "grpc", deadline_s=deadline_s)
+            if not context.add_callback(future.cancel):  # the RPC ended (cancelled, expired): a queued plan never starts
+                future.cancel()  # it had ended already
+            answer = future.result(timeout=max(0.0, end - time.monotonic()))
         except Exception as exc:
             outcome = outcome_of(exc, request_id)
             if outcome.logged:
