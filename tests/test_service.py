@@ -372,6 +372,14 @@ def test_client_sends_a_cell_over_both_transports(server, frame):
         with pytest.raises(PlannerError) as err:
             PlannerClient(url).plan(frame.depth, frame.K, in_base, cell={"table": {"height_m": 5.0}})
         assert err.value.field.removeprefix("request.") == "cell.table", (url, err.value)
+    malformed = [({"workspace": {"min_m": [0.3, -0.2], "max_m": [0.7, 0.2, 0.4]}}, "cell.workspace.min_m"),
+                 ({"table": "Auto"}, "cell.table"), ({"robot_base": {"position_m": [0, 0, 0]}}, "cell.robot_base.orientation_xyzw")]
+    for cell, field in malformed:  # what the proto cannot hold is named by the client over gRPC, as by the server over HTTP
+        with pytest.raises(PlannerError) as err:
+            PlannerClient(server["url"]).plan(frame.depth, frame.K, in_base, cell=cell)
+        assert err.value.field == f"request.{field}", (cell, err.value)
+        with pytest.raises(ValueError, match=f"^{field}: "):
+            PlannerClient(f"grpc://{server['grpc']}").plan(frame.depth, frame.K, in_base, cell=cell)
 
 
 @pytest.fixture(scope="module")

@@ -72,34 +72,60 @@ def pose_from_json(pose: dict) -> np.ndarray:
     return out
 
 
-def _pose_message(pose: dict):
+def _named(values, names: str, field: str) -> dict[str, float]:
+    """A JSON vector as the proto's named numbers (``names``: "xyz", "xyzw" or "abcd"); a
+    ValueError naming ``field`` when it is not len(names) numbers, as the server's 422 would."""
+    try:
+        numbers = [float(v) for v in values] if not isinstance(values, (str, bytes, dict)) else None
+    except (TypeError, ValueError):
+        numbers = None
+    if numbers is None or len(numbers) != len(names):
+        raise ValueError(f"{field}: {len(names)} numbers [{', '.join(names)}], got {values!r}")
+    return dict(zip(names, numbers))
+
+
+def _pose_message(pose: dict, field: str):
     from scenegrasp_client._proto import planner_pb2 as pb
 
-    (x, y, z), (qx, qy, qz, qw) = pose["position_m"], pose["orientation_xyzw"]
-    return pb.Pose(position_m=pb.Vector3(x=x, y=y, z=z), orientation_xyzw=pb.Quaternion(x=qx, y=qy, z=qz, w=qw))
+    if not isinstance(pose, dict):
+        raise ValueError(f"{field}: {{'position_m': [x, y, z], 'orientation_xyzw': [x, y, z, w]}}, got {pose!r}")
+    return pb.Pose(position_m=pb.Vector3(**_named(pose.get("position_m"), "xyz", f"{field}.position_m")),
+                   orientation_xyzw=pb.Quaternion(**_named(pose.get("orientation_xyzw"), "xyzw", f"{field}.orientation_xyzw")))
 
 
 def _cell_message(cell: dict):
-    """The JSON form of a cell -> the proto's Cell."""
+    """The JSON form of a cell -> the proto's Cell; a part it cannot be is a ValueError naming it
+    (over HTTP the server names it in a 422)."""
     from scenegrasp_client._proto import planner_pb2 as pb
 
-    out = pb.Cell(robot=pb.Robot.Value(f"ROBOT_{cell.get('robot', 'panda').upper()}"))
+    unknown = set(cell) - {"robot_base", "table", "workspace", "robot"}
+    if unknown:
+        raise ValueError(f"cell.{sorted(unknown)[0]}: not a part of a cell (robot_base, table, workspace, robot)")
+    robot = cell.get("robot", "panda")
+    if robot not in ("panda", "fr3"):
+        raise ValueError(f"cell.robot: 'panda' or 'fr3', got {robot!r}")
+    out = pb.Cell(robot=pb.Robot.Value(f"ROBOT_{robot.upper()}"))
     if cell.get("robot_base"):
-        out.robot_base.CopyFrom(_pose_message(cell["robot_base"]))
+        out.robot_base.CopyFrom(_pose_message(cell["robot_base"], "cell.robot_base"))
     table = cell.get("table", "auto")
     if table == "auto":
         out.table_auto = True
-    elif "height_m" in table:
-        out.table_height_m = table["height_m"]
+    elif isinstance(table, dict) and set(table) == {"height_m"}:
+        if not isinstance(table["height_m"], (int, float)) or isinstance(table["height_m"], bool):
+            raise ValueError(f"cell.table.height_m: a number of metres, got {table['height_m']!r}")
+        out.table_height_m = float(table["height_m"])
+    elif isinstance(table, dict) and set(table) == {"plane"}:
+        out.table_plane.CopyFrom(pb.Plane(**_named(table["plane"], "abcd", "cell.table.plane")))
     else:
-        a, b, c, d = table["plane"]
-        out.table_plane.CopyFrom(pb.Plane(a=a, b=b, c=c, d=d))
+        raise ValueError(f"cell.table: 'auto', {{'height_m': h}} or {{'plane': [a, b, c, d]}}, got {table!r}")
     if cell.get("workspace"):
         w = cell["workspace"]
-        out.workspace.min_m.CopyFrom(pb.Vector3(**dict(zip("xyz", w["min_m"]))))
-        out.workspace.max_m.CopyFrom(pb.Vector3(**dict(zip("xyz", w["max_m"]))))
+        if not isinstance(w, dict) or not {"min_m", "max_m"} <= set(w) <= {"min_m", "max_m", "pose"}:
+            raise ValueError(f"cell.workspace: {{'min_m': [x, y, z], 'max_m': [x, y, z]}} and an optional 'pose', got {w!r}")
+        out.workspace.min_m.CopyFrom(pb.Vector3(**_named(w["min_m"], "xyz", "cell.workspace.min_m")))
+        out.workspace.max_m.CopyFrom(pb.Vector3(**_named(w["max_m"], "xyz", "cell.workspace.max_m")))
         if w.get("pose"):
-            out.workspace.pose.CopyFrom(_pose_message(w["pose"]))
+            out.workspace.pose.CopyFrom(_pose_message(w["pose"], "cell.workspace.pose"))
     return out
 
 
@@ -214,7 +240,7 @@ class PlannerClient:
             depth=pb.DepthImage(width_px=depth.shape[1], height_px=depth.shape[0], encoding=pb.DEPTH_ENCODING_FLOAT32_M,
                                 data=depth.astype("<f4").tobytes()),
             intrinsics=pb.Intrinsics(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2]),
-            camera_pose=_pose_message(pose_json(camera_pose)),
+            camera_pose=_pose_message(pose_json(camera_pose), "camera_pose"),
             method=pb.Method.Value(f"METHOD_{method.upper()}"), max_grasps=max_grasps,
             options=pb.PlanOptions(seed=seed, sag_network=pb.GraspNetwork.Value(f"GRASP_NETWORK_{sag_network.upper()}"), debug=debug),
             cell=_cell_message(cell) if cell is not None else None)
