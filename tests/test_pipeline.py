@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from scenegrasp.api.schemas import RequestError, check_depth, decode_depth, make_frame, parse_request_json
+from scenegrasp.api.schemas import MAX_SIDE, RequestError, check_depth, decode_depth, make_frame, parse_request_json
 from scenegrasp.core.geometry import is_rigid
 from scenegrasp.core.grasping.analytic import SceneGeometry
 from scenegrasp.core.grasping.grasp import Grasp, grasp_frames, top_down_pose
@@ -235,6 +235,11 @@ def test_request_validation_names_fields():
         with pytest.raises(RequestError) as err:
             decode_depth(_npy(bad))
         assert err.value.field == "depth"
+    largest = np.full((MAX_SIDE, MAX_SIDE), 0.8, np.float32)  # 64 MiB of pixels and the .npy header: within the upload limit
+    assert decode_depth(_npy(largest)).shape == (MAX_SIDE, MAX_SIDE)
+    with pytest.raises(RequestError, match="outside"):  # one row more is within the bytes, refused for its shape
+        decode_depth(_npy(np.full((MAX_SIDE + 1, MAX_SIDE), 0.8, np.float32)))
+    del largest
     frame = make_frame(check_depth(np.full((48, 64), 0.8, np.float32)), model)
     assert frame.intrinsics.width == 64
     with pytest.raises(RequestError) as err:

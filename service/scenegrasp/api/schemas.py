@@ -22,8 +22,8 @@ from scenegrasp.core.cell import Box, Cell
 from scenegrasp.core.frame import Frame, depth_unit_problem
 from scenegrasp.core.geometry import make_pose, quat_xyzw
 
-MAX_UPLOAD_BYTES = 64 * 1024 * 1024
 MIN_SIDE, MAX_SIDE = 32, 4096
+MAX_UPLOAD_BYTES = 4 * MAX_SIDE ** 2 + 64 * 1024  # the largest image allowed as float32 (64 MiB), and room for a file's header
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
