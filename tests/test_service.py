@@ -264,6 +264,8 @@ def test_http_bad_json_oversize_and_timeout(server, frame):
     assert r.status_code == 422 and r.json() == {"error": {"field": "request", "message": "Field required"}, "request_id": "no-part"}
     r = requests.post(f"{server['url']}/v2/plan", data={"request": json.dumps(_body(frame))})
     assert r.status_code == 422 and r.json()["error"]["field"] == "depth"  # FastAPI's own check, in the documented body
+    r = requests.post(f"{server['url']}/v2/plan", data=iter([b"--x\r\n"] * 3), headers={"content-type": "multipart/form-data; boundary=x"})
+    assert r.status_code == 411 and r.json()["error"]["field"] == "depth"  # sent chunked: no size to check before it is stored
     r = requests.post(f"{server['url']}/v2/plan", data=b"xx", headers={"content-type": "multipart/form-data"})
     assert r.status_code == 400 and r.json()["error"]["field"] == "body", r.text  # a multipart body without its boundary
     big = b"\x93NUMPY" + bytes(70 * 2**20)

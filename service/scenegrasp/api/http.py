@@ -4,7 +4,8 @@
 Thin: it decodes and validates the multipart parts (api/schemas.py), hands the plan to the
 service's workers and awaits it without blocking the event loop. Errors are
 ``{"error": {"field", "message"}, "request_id"}`` with the status of api/errors.py: 413 for an
-oversize upload, 422 for anything else wrong in the request, 429 with Retry-After when the queue
+oversize upload (411 for a plan sent chunked, whose size is not declared), 422 for anything else
+wrong in the request, 429 with Retry-After when the queue
 is full, 503 while the models load (or when a method's model is not installed), 504 past the
 request's timeout; a failure of ours is a logged 500 and the server goes on serving.
 """
@@ -70,8 +71,8 @@ async def _answer(http_request: Request, future, timeout_s: float) -> dict:
 
 class FrontGate:
     """What every request passes before any route, in this order: the token (401; /healthz
-    excepted), the declared size of the upload (413), and, for a plan, room in the queue (429 with
-    Retry-After, before the upload is read). Pure ASGI, not ``@app.middleware``: Starlette's
+    excepted), the declared size of the upload (413; a plan without a Content-Length is 411), and,
+    for a plan, room in the queue (429 with Retry-After, before the upload is read). Pure ASGI, not ``@app.middleware``: Starlette's
     BaseHTTPMiddleware hides a client's disconnect from ``Request.is_disconnected``, so the plan
     of a caller who hung up would still run (tests/test_service.py checks that it does not)."""
 
@@ -89,6 +90,10 @@ class FrontGate:
             return _error(401, "authorization", "send the server's token: Authorization: Bearer TOKEN", request_id,
                           {"WWW-Authenticate": "Bearer"})
         length = request.headers.get("content-length")
+        if length is None and request.method == "POST" and request.url.path in PLAN_PATHS:
+            self.service.observe("http", "unknown", "invalid", 0.0)
+            return _error(411, "depth", "send the plan with its Content-Length: a chunked upload cannot be size-checked "
+                                        "before it is stored", request_id)
         try:
             if length and length.isdigit() and int(length) > MAX_UPLOAD_BYTES + 1024 * 1024:
                 raise TooLarge("depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}")
