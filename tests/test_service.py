@@ -557,24 +557,30 @@ def test_the_client_surfaces_a_full_queue_with_its_retry_time(small_server, fram
 
 
 def test_sigterm_drains_the_admitted_plans_and_exits_cleanly(frame, tmp_path):
-    """SIGTERM under load: every request admitted before it is answered 200, one sent after it
-    gets 503 while the server drains (liveness still answers), and the process exits 0."""
+    """SIGTERM under load (three SAG plans of a 6-object clutter frame admitted on two workers):
+    every request admitted before it is answered 200, one sent once readiness is off gets 503
+    while the server drains (liveness still answers), and the process exits 0."""
     import signal
 
+    from scenegrasp.bench.latency import scene_frames
+
+    clutter = scene_frames()["clutter"]
     cell_file = tmp_path / "sim_cell.json"
     cell_file.write_text(json.dumps(SIM_CELL.to_dict()))
     with loopback_server(timeout_s=180, cell_file=str(cell_file)) as server:
         with ThreadPoolExecutor(3) as pool:
-            admitted = [pool.submit(_post, server, _npy(frame.depth), _body(frame, method="sag")) for _ in range(3)]
-            time.sleep(0.3)
+            admitted = [pool.submit(_post, server, _npy(clutter.depth), _body(clutter, method="sag")) for _ in range(3)]
+            _wait_until_queued(server, 3)
             server["proc"].send_signal(signal.SIGTERM)
-            time.sleep(0.2)
+            end = time.monotonic() + 10
+            while requests.get(f"{server['url']}/readyz", timeout=5).status_code != 503:  # the drain has begun
+                assert time.monotonic() < end, "still ready 10 s after SIGTERM"
+                time.sleep(0.02)
             late = _post(server, _npy(frame.depth), _body(frame))
             live = requests.get(f"{server['url']}/healthz", timeout=5).status_code
-            ready = requests.get(f"{server['url']}/readyz", timeout=5).status_code
             codes = [f.result().status_code for f in admitted]
         assert codes == [200, 200, 200] and late.status_code == 503 and "shutting down" in late.json()["error"]["message"]
-        assert live == 200 and ready == 503
+        assert live == 200
         assert server["proc"].wait(timeout=30) == 0
 
 

@@ -4,7 +4,8 @@ The models load (and are warmed up with one SAG plan) on a worker thread right a
 /healthz (liveness) answers at once, /readyz and the gRPC health service say "not serving" until
 the models are warm. SIGINT / SIGTERM drain: readiness turns false and new plans get 503 /
 UNAVAILABLE, while the plans already admitted (running or queued) finish, for up to GRACE_S;
-then uvicorn stops, then the gRPC server, then the workers, and the process exits 0.
+then uvicorn stops, then the gRPC server (each giving its open calls CLOSE_S more), then the
+workers, and the process exits 0: a stop takes GRACE_S + 2 CLOSE_S at most.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from scenegrasp.core.cell import Cell
 from scenegrasp.core.precision import DEFAULT_PRECISION, resolve_precision
 
 GRACE_S = 30.0  # s, how long a stopping server lets admitted plans finish
+CLOSE_S = 2  # s, how long each front door then lets its open calls take their answers
 
 
 def configure_logging() -> None:
@@ -87,9 +89,10 @@ def serve(http_port: int = 8000, grpc_port: int = 50051, device: str = "auto", h
 
     log.info("listening", extra={"fields": {"http": f"{host}:{http_port}", "grpc": f"{host}:{grpc_port}", "device": service.device}})
     try:
-        DrainingServer(uvicorn.Config(create_app(service, token), host=host, port=http_port, log_level="warning", access_log=False)).run()
+        DrainingServer(uvicorn.Config(create_app(service, token), host=host, port=http_port, log_level="warning", access_log=False,
+                                       timeout_graceful_shutdown=CLOSE_S)).run()
     finally:
-        grpc_server.stop(grace=2).wait()
+        grpc_server.stop(grace=CLOSE_S).wait()
         service.close()
         log.info("stopped")
 
