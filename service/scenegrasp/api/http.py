@@ -156,8 +156,9 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
         try:
             model = read_request(request)
             method = model.method
-            image = decode_depth(await depth.read(MAX_UPLOAD_BYTES + 1))
-            request_id, future = service.submit(image, model, "http", request_id)
+            data = await depth.read(MAX_UPLOAD_BYTES + 1)
+            # decoded, checked and admitted on a thread: a large image takes the event loop (and /healthz) for no time
+            request_id, future = await asyncio.to_thread(lambda: service.submit(decode_depth(data), model, "http", request_id))
             answer = await _answer(http_request, future, model.options.timeout_s)
         except Exception as exc:
             outcome = outcome_of(exc, request_id)
