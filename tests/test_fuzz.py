@@ -1,5 +1,6 @@
 """schemathesis against the served OpenAPI document: no generated request to any route gets a
-5xx, and the server is still ready afterwards. CI runs it small; `scripts/fuzz.sh` sets
+5xx, every answer matches the document's schema for its status (the error bodies included),
+and the server is still ready afterwards. CI runs it small; `scripts/fuzz.sh` sets
 SCENEGRASP_FUZZ_EXAMPLES (examples per operation) for the full run."""
 
 import os
@@ -18,7 +19,7 @@ EXAMPLES = int(os.environ.get("SCENEGRASP_FUZZ_EXAMPLES", "300"))
 
 def test_no_generated_request_gets_a_server_error():
     with loopback_server(timeout_s=180) as server:
-        run = subprocess.run([ST, "run", f"{server['url']}/openapi.json", "--checks", "not_a_server_error", "--max-examples", str(EXAMPLES),
+        run = subprocess.run([ST, "run", f"{server['url']}/openapi.json", "--checks", "not_a_server_error,response_schema_conformance", "--max-examples", str(EXAMPLES),
                               "--request-timeout", "30", "--phases", "examples,fuzzing", "--seed", "1"],
                              capture_output=True, text=True, timeout=900 + 3 * EXAMPLES)
         print(run.stdout[-2500:])  # schemathesis's summary: cases per operation, failures

@@ -83,6 +83,11 @@ def test_health_metrics_and_docs(server):
     from scenegrasp.api.schemas import PlanRequestModel
 
     assert PlanRequestModel.model_validate(request["examples"][0]).method == "stg"
+    # its error answers are documented as the body they are (tests/test_fuzz.py checks answers against it)
+    errors = paths["/v2/plan"]["post"]["responses"]
+    assert {"401", "413", "422", "429", "503", "504"} <= set(errors) and errors["422"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/ErrorBody"}
+    assert document["components"]["schemas"]["ErrorBody"]["required"] == ["error", "request_id"]
 
 
 def assert_best_first(grasps: list[dict]) -> None:

@@ -41,6 +41,16 @@ PLAN_BODY = {"required": True, "content": {"multipart/form-data": {
         "request": {"$ref": "#/components/schemas/PlanRequestModel"}}},
     "encoding": {"request": {"contentType": "application/json"}}}}}
 PLAN_PATHS = ("/v2/plan", "/v1/plan")
+ERROR_BODY = {"type": "object", "required": ["error", "request_id"], "properties": {
+    "error": {"type": "object", "required": ["field", "message"],
+              "properties": {"field": {"type": "string", "description": "the request field at fault, \"\" when none"},
+                             "message": {"type": "string"}}},
+    "request_id": {"type": "string"}}}
+PLAN_ERRORS = {"400": "a body that is not multipart", "401": "no or a wrong bearer token (`serve --token-file`)",
+               "411": "sent chunked, without a Content-Length", "413": "the upload is too large",
+               "422": "a part missing, or wrong (the field is named)", "429": "the queue is full (Retry-After: seconds)",
+               "503": "not ready (models loading, shutting down) or a method's network missing",
+               "504": "past options.timeout_s"}  # the error answers of the plan routes, as OpenAPI documents them
 DISCONNECT_POLL_S = 0.25  # s, how often a waiting request checks that its caller is still there
 VIEWER_DIR = Path(__file__).resolve().parent / "viewer"  # the /viewer page, three.js vendored (scripts/vendor_three.sh)
 
@@ -211,6 +221,11 @@ def create_app(service: PlannerService, token: str | None = None) -> FastAPI:
             generated = operation["requestBody"]["content"]["multipart/form-data"]["schema"]["$ref"].rsplit("/", 1)[1]
             components.pop(generated, None)  # FastAPI's form model, where ``request`` is an opaque string
             operation["requestBody"] = PLAN_BODY
+            components["ErrorBody"] = ERROR_BODY
+            errors = {code: {"description": why, "content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}}
+                      for code, why in PLAN_ERRORS.items()}
+            for path in PLAN_PATHS:  # FastAPI documents its own 422 body ({"detail": ...}), which these routes never send
+                schema["paths"][path]["post"]["responses"] = {"200": schema["paths"][path]["post"]["responses"]["200"], **errors}
             app.openapi_schema = schema
         return app.openapi_schema
 
