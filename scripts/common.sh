@@ -17,6 +17,7 @@ install_debs() {
 venv_with_torch() {
   local PY=${PYTHON:-python3.11}
   command -v "$PY" >/dev/null || PY=python3
+  "$PY" -c "import ensurepip" 2>/dev/null || install_debs "$(basename "$PY")-venv"  # Debian's Python has venv apart
   [ -x "$1/bin/python" ] || "$PY" -m venv "$1"
   "$1/bin/pip" install -q --upgrade pip
   "$1/bin/pip" install -q "torch==${TORCH_VERSION:-2.13.0}" ${TORCH_INDEX_URL:+--index-url "$TORCH_INDEX_URL"}
