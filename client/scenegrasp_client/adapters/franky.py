@@ -103,19 +103,26 @@ class FrankyArm:
     def last_error(self) -> str:
         return self.errors[-1] if self.errors else ""
 
+    def _state(self, read):
+        """``read()`` of the robot's measured state; a lost connection raises ArmError."""
+        try:
+            return read()
+        except self._faults as exc:
+            raise ArmError(f"cannot read the arm's state: {exc}") from exc
+
     def tcp_pose(self) -> np.ndarray:
         """(4, 4) the TCP in the robot base frame, from the robot's measured state."""
-        return np.asarray(self.robot.current_cartesian_state.pose.end_effector_pose.matrix, float)
+        return np.asarray(self._state(lambda: self.robot.current_cartesian_state.pose.end_effector_pose.matrix), float)
 
     def joints(self) -> np.ndarray:
         """(7,) measured joint angles, rad."""
-        return np.asarray(self.robot.current_joint_state.position, float)
+        return np.asarray(self._state(lambda: self.robot.current_joint_state.position), float)
 
     def _wait_still(self) -> None:
         """franky returns when the motion's reference ends; the arm may still trail it (24 mm after a
         0.4 s move in franky-sim): wait until it stands, so that grasps and images start there."""
         end = time.monotonic() + STILL_TIMEOUT
-        while np.max(np.abs(self.robot.current_joint_state.velocity)) > STILL_SPEED and time.monotonic() < end:
+        while np.max(np.abs(self._state(lambda: self.robot.current_joint_state.velocity))) > STILL_SPEED and time.monotonic() < end:
             time.sleep(0.01)
 
     def _move(self, motion, miss, what: str) -> bool:
@@ -133,6 +140,8 @@ class FrankyArm:
             self._recover()
         except self._faults as exc:
             raise ArmError(f"the arm stopped: {exc}") from exc
+        except ArmError:  # a state read lost the arm (a RuntimeError, but not the trajectory generator's)
+            raise
         except RuntimeError as exc:  # franky's trajectory generator refused the target ("Motion planner failed ...")
             error = str(exc)
             self._recover()
