@@ -117,14 +117,15 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
     """Run one grasp (anything with ``pose`` (4, 4) and ``width`` m) through ``adapter``; a held
     object is carried to ``drop_pose`` (a (4, 4) TCP pose) and released there when one is given."""
     pose = np.asarray(grasp.pose, float)
-    adapter.open_gripper(min(MAX_OPENING, float(grasp.width) + OPEN_MARGIN))
+    opening = min(MAX_OPENING, float(grasp.width) + OPEN_MARGIN)
+    adapter.open_gripper(opening)
     if not adapter.move_to(pre_grasp(pose, standoff)):
         adapter.move_home()  # from wherever the failed move left the arm
         return ExecutionResult(False, "pre-grasp")
     if not adapter.move_to(pose):
-        return _back_off(adapter, pose, standoff, "approach")
+        return _back_off(adapter, pose, standoff, opening, "approach")
     if not adapter.close_gripper(float(grasp.width)):
-        return _back_off(adapter, pose, standoff, "close")
+        return _back_off(adapter, pose, standoff, opening, "close")
     lifted = pose.copy()
     lifted[2, 3] += lift
     if not adapter.move_to(lifted):
@@ -139,9 +140,10 @@ def execute_grasp(adapter: MotionAdapter, grasp, standoff: float = STANDOFF, lif
     return ExecutionResult(True, "done")
 
 
-def _back_off(adapter: MotionAdapter, pose: np.ndarray, standoff: float, stage: str) -> ExecutionResult:
-    """Open, retreat along the approach to the pre-grasp pose (not through the object), go home."""
-    adapter.open_gripper(MAX_OPENING)
+def _back_off(adapter: MotionAdapter, pose: np.ndarray, standoff: float, opening: float, stage: str) -> ExecutionResult:
+    """Open to ``opening`` m (as wide as the approach was: not the full stroke among the
+    neighbours), retreat along the approach to the pre-grasp pose (not through the object), go home."""
+    adapter.open_gripper(opening)
     adapter.move_to(pre_grasp(pose, standoff))
     adapter.move_home()
     return ExecutionResult(False, stage)
