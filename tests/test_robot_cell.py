@@ -90,3 +90,47 @@ def test_one_pick_through_the_whole_stack(tmp_path):
     summary = result["summary"]
     assert summary["success_rate"] == 1.0 and summary["clearance"] == 1.0 and summary["picks_per_hour"] > 0
     assert (tmp_path / "report.md").exists() and (tmp_path / trial["picture"]).stat().st_size > 10_000
+
+
+def test_a_failed_attempt_is_reported_before_the_loop_stops():
+    """The camera endpoint is down: the arm goes home (franky-sim), the capture fails, and the
+    attempt is reported as stage "error" saying why before the exception ends the loop."""
+    import requests
+
+    from scenegrasp_client.cameras import HttpDepthCamera
+    from scenegrasp_client.planner import PlannerClient
+    from scenegrasp_client.robot_loop import RobotCell, clear_table
+
+    cell = FrankyCell([], camera="fixed")
+    try:
+        arm, reported = FrankyArm(cell.robot.hostname, SIM), []
+        with pytest.raises(requests.ConnectionError):
+            clear_table(arm, HttpDepthCamera("http://127.0.0.1:9"), PlannerClient("http://127.0.0.1:9"),
+                        RobotCell.from_json(cell.robot_cell()), on_attempt=reported.append)
+    finally:
+        cell.close()
+    assert [(a.index, a.stage) for a in reported] == [(0, "error")] and reported[0].error.startswith("ConnectionError: ")
+
+
+def test_the_robot_cell_file_is_checked_before_the_robot_is_reached(tmp_path, capsys):
+    """A cell file the loop cannot use is refused by name, with no traceback and before any
+    connection: a planner_cell with a robot_base (the loop's world is the base frame), a pose
+    without its rotation, bad JSON, a missing file."""
+    import json
+
+    from scenegrasp_client.robot_loop import RobotCell, main
+
+    pose = {"position_m": [0.5, 0, 0.3], "orientation_xyzw": [1, 0, 0, 0]}
+    good = {"planner_cell": {}, "drop_pose": pose, "camera": "fixed", "camera_pose": pose}
+    assert RobotCell.from_json(good).camera == "fixed"
+    cases = [(good | {"planner_cell": {"robot_base": {"position_m": [0, -0.6, 0], "orientation_xyzw": [0, 0, 0, 1]}}},
+              "planner_cell.robot_base"),
+             (good | {"camera_pose": {"position_m": [0.5, 0, 0.3]}}, "'orientation_xyzw' is missing"),
+             ("{not json", "Expecting property name"), (None, "No such file")]
+    for k, (content, says) in enumerate(cases):
+        path = tmp_path / f"cell{k}.json"
+        if content is not None:
+            path.write_text(content if isinstance(content, str) else json.dumps(content))
+        assert main(["--cell", str(path), "--robot", "127.0.0.1", "--camera", "http://127.0.0.1:9"]) == 1
+        err = capsys.readouterr().err
+        assert err.startswith(f"scenegrasp-robot: --cell {path}: ") and says in err and "Traceback" not in err, err

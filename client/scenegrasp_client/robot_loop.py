@@ -13,7 +13,8 @@ any MotionAdapter with ``tcp_pose()`` (adapters.franky.FrankyArm), the camera an
 cameras.DepthCamera.
 
 Frames: the robot base frame is the world. The cell file (``RobotCell``, JSON) holds the plan
-request's ``cell`` (docs/conventions.md), the drop pose, and the camera: a fixed camera's
+request's ``cell`` (docs/conventions.md) in that frame, so with no ``robot_base`` (the loop sends
+it with every plan: a server's own ``--cell`` may describe another world), the drop pose, and the camera: a fixed camera's
 camera-to-base pose, or a hand camera's hand-eye transform (camera-to-TCP) and the TCP pose it
 looks from; then camera_pose = the TCP's measured pose x hand_eye.
 """
@@ -39,7 +40,8 @@ OVERLOAD_RETRIES = 5  # plans a busy shared planner refused that the robot loop 
 
 @dataclass
 class RobotCell:
-    """planner_cell: the plan request's cell (JSON form); drop_pose (4, 4) TCP pose, base frame,
+    """planner_cell: the plan request's cell (JSON form) in the base frame, so without a
+    robot_base (missing: {}, the server's defaults about the robot base); drop_pose (4, 4) TCP pose, base frame,
     over where picked objects go; camera "fixed" (camera_pose: camera-to-base) or "wrist"
     (hand_eye: camera-to-TCP, view_pose: the TCP pose the camera looks from)."""
 
@@ -51,6 +53,12 @@ class RobotCell:
     view_pose: np.ndarray | None = None
 
     def __post_init__(self):
+        if not isinstance(self.planner_cell, dict):
+            raise ValueError(f"planner_cell: the plan request's cell as a JSON object, got {self.planner_cell!r}")
+        base = self.planner_cell.get("robot_base")
+        if base is not None and not np.allclose(pose_from_json(base), np.eye(4), atol=1e-9):
+            raise ValueError("planner_cell.robot_base: the robot loop tells the planner its camera in the robot base frame, "
+                             "which is then the plan's world; leave robot_base out")
         if self.camera not in CAMERA_MODES:
             raise ValueError(f"cell camera {self.camera!r}: use {' or '.join(CAMERA_MODES)}")
         if self.drop_pose is None:
@@ -79,8 +87,9 @@ class RobotCell:
 @dataclass
 class Attempt:
     """One look-plan-pick cycle. stage: the execution's stage (motion.ExecutionResult: "done",
-    "close", "slipped", ...), "no grasp" (the planner answered none) or "clear" (it found no
-    object); seconds per stage: capture (including the move to the view pose), plan, motion (when
+    "close", "slipped", ...), "no grasp" (the planner answered none), "clear" (it found no
+    object) or "error" (the arm, the camera or the planner failed, ``error`` says how: the loop
+    stops there); seconds per stage: capture (including the move to the view pose), plan, motion (when
     a grasp was tried); grasp: the one executed, with why each grasp ranked before it was not
     (passed_over: rank -> motion.ExecutionResult's reason); closed_width_m and arm_error (why moves
     failed): from adapters that keep them (FrankyArm)."""
@@ -93,6 +102,7 @@ class Attempt:
     grasp: dict | None = None
     closed_width_m: float | None = None
     arm_error: str = ""
+    error: str = ""
 
 
 def look(arm, camera: DepthCamera, cell: RobotCell):
@@ -110,40 +120,53 @@ def look(arm, camera: DepthCamera, cell: RobotCell):
 def clear_table(arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCell, method: str = "stg",
                 attempts: int = 10, max_grasps: int = 10, min_quality: float = MIN_QUALITY,
                 on_attempt: Callable[[Attempt], None] | None = None) -> list[Attempt]:
-    """Pick until the planner sees no object or ``attempts`` are used; the attempts made."""
+    """Pick until the planner sees no object or ``attempts`` are used; the attempts made. An
+    attempt the arm, the camera or the planner fails (ArmError, PlannerError, a lost connection)
+    is reported too, as stage "error", and its exception raised."""
     done: list[Attempt] = []
     failed = FailedGrasps()
     for k in range(attempts):
-        t0 = time.perf_counter()
-        depth, K, camera_pose = look(arm, camera, cell)
-        t1 = time.perf_counter()
-        answer = planner.plan(depth, K, camera_pose, method=method, max_grasps=max_grasps, seed=k, cell=cell.planner_cell)
-        t2 = time.perf_counter()
-        seconds = {"capture": t1 - t0, "plan": t2 - t1}
-        if not answer.objects:
-            done.append(Attempt(k, "clear", False, 0, seconds))
-        elif not answer.grasps:
-            done.append(Attempt(k, "no grasp", False, len(answer.objects), seconds))
-        else:
-            if hasattr(arm, "reset_diagnostics"):  # FrankyArm: this attempt's close and errors, not the last one's
-                arm.reset_diagnostics()
-            result = execute_first_feasible(arm, answer.grasps, min_quality=min_quality, drop_pose=cell.drop_pose, failed=failed)
-            attempt = Attempt(k, result.stage, result.held, len(answer.objects), seconds)
-            if result.stage != "quality":  # the arm moved
-                seconds["motion"] = time.perf_counter() - t2
-                attempt.closed_width_m = getattr(arm, "last_close_width", None)
-                attempt.arm_error = "; ".join(getattr(arm, "errors", []))
-            if result.grasp_index >= 0:
-                chosen = answer.grasps[result.grasp_index]
-                attempt.grasp = {"pose": pose_json(chosen.pose), "width_m": chosen.width, "quality": chosen.quality,
-                                 "object_id": chosen.object_id, "view": chosen.view, "rank": result.grasp_index,
-                                 "passed_over": {str(j): why for j, why in result.passed_over.items()}}
-            done.append(attempt)
-        if on_attempt:
-            on_attempt(done[-1])
+        try:
+            done.append(_attempt(k, arm, camera, planner, cell, method, max_grasps, min_quality, failed))
+        except (RuntimeError, OSError) as exc:  # OSError: requests' exceptions
+            done.append(Attempt(k, "error", False, 0, arm_error="; ".join(getattr(arm, "errors", [])),
+                                error=f"{type(exc).__name__}: {exc}"))
+            raise
+        finally:
+            if on_attempt and len(done) > k:
+                on_attempt(done[-1])
         if done[-1].stage == "clear":
             break
     return done
+
+
+def _attempt(k: int, arm, camera: DepthCamera, planner: PlannerClient, cell: RobotCell, method: str, max_grasps: int,
+             min_quality: float, failed: FailedGrasps) -> Attempt:
+    """Attempt ``k`` of clear_table: look, plan, execute the first feasible grasp."""
+    t0 = time.perf_counter()
+    depth, K, camera_pose = look(arm, camera, cell)
+    t1 = time.perf_counter()
+    answer = planner.plan(depth, K, camera_pose, method=method, max_grasps=max_grasps, seed=k, cell=cell.planner_cell)
+    t2 = time.perf_counter()
+    seconds = {"capture": t1 - t0, "plan": t2 - t1}
+    if not answer.objects:
+        return Attempt(k, "clear", False, 0, seconds)
+    if not answer.grasps:
+        return Attempt(k, "no grasp", False, len(answer.objects), seconds)
+    if hasattr(arm, "reset_diagnostics"):  # FrankyArm: this attempt's close and errors, not the last one's
+        arm.reset_diagnostics()
+    result = execute_first_feasible(arm, answer.grasps, min_quality=min_quality, drop_pose=cell.drop_pose, failed=failed)
+    attempt = Attempt(k, result.stage, result.held, len(answer.objects), seconds)
+    if result.stage != "quality":  # the arm moved
+        seconds["motion"] = time.perf_counter() - t2
+        attempt.closed_width_m = getattr(arm, "last_close_width", None)
+        attempt.arm_error = "; ".join(getattr(arm, "errors", []))
+    if result.grasp_index >= 0:
+        chosen = answer.grasps[result.grasp_index]
+        attempt.grasp = {"pose": pose_json(chosen.pose), "width_m": chosen.width, "quality": chosen.quality,
+                         "object_id": chosen.object_id, "view": chosen.view, "rank": result.grasp_index,
+                         "passed_over": {str(j): why for j, why in result.passed_over.items()}}
+    return attempt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,22 +186,29 @@ def main(argv: list[str] | None = None) -> int:
 
     from scenegrasp_client.adapters.franky import ArmError, ArmSettings, FrankyArm
 
-    with open(args.cell) as f:
-        cell = RobotCell.from_json(json.load(f))
-    planner, attempts = PlannerClient(args.planner, overload_retries=OVERLOAD_RETRIES), []  # a shared planner may be busy
+    planner, attempts = None, []
 
     def report(attempt: Attempt) -> None:
         attempts.append(attempt)
         print(json.dumps(asdict(attempt)), flush=True)
 
     try:
+        try:
+            with open(args.cell) as f:
+                cell = RobotCell.from_json(json.load(f))
+        except KeyError as exc:  # a pose without position_m or orientation_xyzw
+            raise ValueError(f"--cell {args.cell}: {exc.args[0]!r} is missing") from exc
+        except (OSError, ValueError, TypeError) as exc:  # ValueError: bad JSON too
+            raise ValueError(f"--cell {args.cell}: {exc}") from exc
+        planner = PlannerClient(args.planner, overload_retries=OVERLOAD_RETRIES)  # a shared planner may be busy
         arm = FrankyArm(args.robot, ArmSettings(relative_dynamics=args.dynamics, realtime=not args.no_realtime))
         clear_table(arm, HttpDepthCamera(args.camera), planner, cell, args.method, args.attempts, on_attempt=report)
     except (ArmError, PlannerError, RuntimeError, ValueError, requests.RequestException) as exc:
         print(f"scenegrasp-robot: {exc}", file=sys.stderr)
         return 1
     finally:
-        planner.close()
+        if planner is not None:
+            planner.close()
         if args.out:  # the attempts made, also when the loop ended early
             with open(args.out, "w") as f:
                 json.dump([asdict(a) for a in attempts], f, indent=1)
