@@ -82,9 +82,11 @@ async def _answer(http_request: Request, future, timeout_s: float) -> dict:
 class FrontGate:
     """What every request passes before any route, in this order: the token (401; /healthz
     excepted), the declared size of the upload (413; a plan without a Content-Length is 411), and,
-    for a plan, room in the queue (429 with Retry-After, before the upload is read). Pure ASGI, not ``@app.middleware``: Starlette's
-    BaseHTTPMiddleware hides a client's disconnect from ``Request.is_disconnected``, so the plan
-    of a caller who hung up would still run (tests/test_service.py checks that it does not)."""
+    for a plan, room in the queue (429 with Retry-After, before the upload is read).
+
+    Pure ASGI, not ``@app.middleware``: Starlette's BaseHTTPMiddleware hides a client's
+    disconnect from ``Request.is_disconnected``, so the plan of a caller who hung up would still
+    run (tests/test_service.py checks that it does not)."""
 
     def __init__(self, app, service: PlannerService, token: str | None):
         self.app, self.service, self.token = app, service, token
