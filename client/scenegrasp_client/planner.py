@@ -164,7 +164,8 @@ class PlannerClient:
     (scenegrasp.v2.GraspPlanner); ``token``: the server's bearer token (`serve --token-file`);
     ``grpc_root_cert``: PEM bytes of the CA that signed a TLS gRPC server's certificate;
     ``overload_retries``: how many times a plan refused for a full queue (429 / RESOURCE_EXHAUSTED)
-    is sent again after the server's wait (default 0: the refusal is raised at once)."""
+    is sent again after the server's wait, or ``timeout_s`` if that is shorter (default 0: the
+    refusal is raised at once)."""
 
     def __init__(self, url: str, timeout_s: float = 60.0, token: str | None = None, grpc_root_cert: bytes | None = None,
                  overload_retries: int = 0):
@@ -203,7 +204,7 @@ class PlannerClient:
             except PlannerError as exc:
                 if exc.retry_after_s is None or retry == self.overload_retries:
                     raise
-                time.sleep(exc.retry_after_s)
+                time.sleep(min(exc.retry_after_s, self.timeout_s))  # the server's wait, bounded by ours
 
     def _plan_http(self, depth, K, camera_pose, method, max_grasps, seed, sag_network, cell, debug) -> PlanAnswer:
         import requests
