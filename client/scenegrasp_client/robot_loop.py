@@ -14,9 +14,10 @@ cameras.DepthCamera.
 
 Frames: the robot base frame is the world. The cell file (``RobotCell``, JSON) holds the plan
 request's ``cell`` (docs/conventions.md) in that frame, so with no ``robot_base`` (the loop sends
-it with every plan: a server's own ``--cell`` may describe another world), the drop pose, and the camera: a fixed camera's
-camera-to-base pose, or a hand camera's hand-eye transform (camera-to-TCP) and the TCP pose it
-looks from; then camera_pose = the TCP's measured pose x hand_eye.
+it with every plan: a server's own ``--cell`` may describe another world), the drop pose, and
+the camera: a fixed camera's camera-to-base pose, or a hand camera's hand-eye transform
+(camera-to-TCP) and the TCP pose it looks from; then camera_pose = the TCP's measured pose x
+hand_eye.
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ OVERLOAD_RETRIES = 5  # plans a busy shared planner refused that the robot loop 
 @dataclass
 class RobotCell:
     """planner_cell: the plan request's cell (JSON form) in the base frame, so without a
-    robot_base (missing: {}, the server's defaults about the robot base); drop_pose (4, 4) TCP pose, base frame,
-    over where picked objects go; camera "fixed" (camera_pose: camera-to-base) or "wrist"
+    robot_base (missing: {}, the server's defaults about the robot base); drop_pose (4, 4) TCP
+    pose, base frame, over where picked objects go; camera "fixed" (camera_pose: camera-to-base) or "wrist"
     (hand_eye: camera-to-TCP, view_pose: the TCP pose the camera looks from)."""
 
     planner_cell: dict
@@ -89,8 +90,8 @@ class Attempt:
     """One look-plan-pick cycle. stage: the execution's stage (motion.ExecutionResult: "done",
     "close", "slipped", ...), "no grasp" (the planner answered none), "clear" (it found no
     object) or "error" (the arm, the camera or the planner failed, ``error`` says how: the loop
-    stops there); seconds per stage: capture (including the move to the view pose), plan, motion (when
-    a grasp was tried); grasp: the one executed, with why each grasp ranked before it was not
+    stops there); seconds per stage: capture (including the move to the view pose), plan, motion
+    (when a grasp was tried); grasp: the one executed, with why each grasp ranked before it was not
     (passed_over: rank -> motion.ExecutionResult's reason); closed_width_m and arm_error (why moves
     failed): from adapters that keep them (FrankyArm)."""
 
