@@ -101,15 +101,15 @@ class FrontGate:
             self.service.observe("http", "unknown", "unauthenticated", 0.0)
             return _error(401, "authorization", "send the server's token: Authorization: Bearer TOKEN", request_id,
                           {"WWW-Authenticate": "Bearer"})
-        length = request.headers.get("content-length")
-        if length is None and request.method == "POST" and request.url.path in PLAN_PATHS:
+        length, is_plan = request.headers.get("content-length"), request.method == "POST" and request.url.path in PLAN_PATHS
+        if length is None and is_plan:
             self.service.observe("http", "unknown", "invalid", 0.0)
             return _error(411, "depth", "send the plan with its Content-Length: a chunked upload cannot be size-checked "
                                         "before it is stored", request_id)
         try:
             if length and length.isdigit() and int(length) > MAX_UPLOAD_BYTES + 1024 * 1024:
                 raise TooLarge("depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}")
-            if request.method == "POST" and request.url.path in PLAN_PATHS:
+            if is_plan:
                 self.service.check_room()
         except (TooLarge, Overloaded) as exc:
             outcome = outcome_of(exc, request_id)
