@@ -27,7 +27,7 @@ from grpc_reflection.v1alpha import reflection
 from grpc_status import rpc_status
 
 from scenegrasp.api.errors import outcome_of, token_matches
-from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, RequestError, TooLarge, check_depth, parse_request_json
+from scenegrasp.api.schemas import MAX_REQUEST_BYTES, MAX_UPLOAD_BYTES, PlanRequestModel, RequestError, TooLarge, check_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp_client._proto import planner_pb2, planner_pb2_grpc
 
@@ -216,7 +216,7 @@ def start_grpc(service: PlannerService, port: int, host: str = "[::]", token: st
     # a thread per admitted plan (each waits on its plan) and SPARE_THREADS more, so that a refusal or a
     # health check never waits behind the queue
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=service.max_queue + SPARE_THREADS), interceptors=[TokenInterceptor(token)] if token else [],
-                         options=[("grpc.max_receive_message_length", MAX_UPLOAD_BYTES + 1024 * 1024)])
+                         options=[("grpc.max_receive_message_length", MAX_REQUEST_BYTES)])
     planner_pb2_grpc.add_GraspPlannerServicer_to_server(GraspPlannerServicer(service), server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)

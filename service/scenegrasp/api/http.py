@@ -28,7 +28,7 @@ from prometheus_client import generate_latest
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from scenegrasp.api.errors import CallerGone, Outcome, Overloaded, outcome_of, token_matches
-from scenegrasp.api.schemas import MAX_UPLOAD_BYTES, PlanRequestModel, TooLarge, decode_depth, parse_request_json
+from scenegrasp.api.schemas import MAX_REQUEST_BYTES, MAX_UPLOAD_BYTES, PlanRequestModel, TooLarge, decode_depth, parse_request_json
 from scenegrasp.api.service import PlannerService
 from scenegrasp.api.v1 import answer_to_v1, field_to_v1, request_from_v1
 
@@ -107,8 +107,8 @@ class FrontGate:
             return _error(411, "depth", "send the plan with its Content-Length: a chunked upload cannot be size-checked "
                                         "before it is stored", request_id)
         try:
-            if length and length.isdigit() and int(length) > MAX_UPLOAD_BYTES + 1024 * 1024:
-                raise TooLarge("depth", f"request of {length} bytes exceeds {MAX_UPLOAD_BYTES}")
+            if length and length.isdigit() and int(length) > MAX_REQUEST_BYTES:
+                raise TooLarge("depth", f"request of {length} bytes exceeds {MAX_REQUEST_BYTES}")
             if is_plan:
                 self.service.check_room()
         except (TooLarge, Overloaded) as exc:

@@ -24,6 +24,7 @@ from scenegrasp.core.geometry import make_pose, quat_xyzw
 
 MIN_SIDE, MAX_SIDE = 32, 4096
 MAX_UPLOAD_BYTES = 4 * MAX_SIDE ** 2 + 64 * 1024  # the largest image allowed as float32 (64 MiB), and room for a file's header
+MAX_REQUEST_BYTES = MAX_UPLOAD_BYTES + 1024 * 1024  # a whole plan request: the depth and 1 MiB for its other parts
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
