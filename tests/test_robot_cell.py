@@ -5,6 +5,9 @@ The whole-stack test runs three processes (planner, cell, robot loop) as `bench 
 
 import os
 import re
+import threading
+import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +15,7 @@ import pytest
 from scenegrasp.core.geometry import make_pose
 from scenegrasp.sim.franky_cell import DOWN, HAND_EYE, VIEW_POSE, FrankyCell
 from scenegrasp.sim.objects import load_objects
-from scenegrasp_client.adapters.franky import HELD_MIN_WIDTH, ArmSettings, FrankyArm
+from scenegrasp_client.adapters.franky import HELD_MIN_WIDTH, ArmError, ArmSettings, FrankyArm
 from scenegrasp_client.franka import TCP_OFFSET, WRIST_REACH, wrist_distance
 
 SIM = ArmSettings(relative_dynamics=0.5, realtime=False)
@@ -59,6 +62,38 @@ def test_moves_report_arrival_and_the_hand_camera_follows_the_hand(cell_and_arm)
     # libfranka raised this thread to SCHED_FIFO 99 for each motion; off a real-time robot PC the arm
     # puts it back, so that what the thread starts later (torch's threads, servers) does not inherit it
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+@pytest.mark.parametrize("cell_and_arm", [""], indirect=True)
+def test_an_arm_that_stops_answering_raises_after_the_timeout(cell_and_arm):
+    """franky-sim stops stepping: a blocking franky move or gripper command would never return.
+    The commands run in a thread, so that one that hangs fails the test instead of the suite."""
+    cell, arm = cell_and_arm
+    arm.settings = replace(SIM, timeout_s=1.5)
+    raised = []
+
+    def commands():
+        for command in (arm.move_home, lambda: arm.open_gripper(0.05)):
+            start = time.monotonic()
+            try:
+                command()
+            except ArmError as exc:
+                raised.append((str(exc), time.monotonic() - start))
+
+    worker = threading.Thread(target=commands, daemon=True)
+    cell.pause()
+    try:
+        worker.start()
+        worker.join(10.0)
+        assert not worker.is_alive(), "a command still waited for the arm after 10 s"
+    finally:
+        cell.resume()  # the commands left waiting get their answers, so franky's objects can be destroyed
+    assert [message.split(":")[0] for message, _ in raised] == ["joint move", "gripper move"]
+    assert all(message.endswith(": no answer from the robot within 1.5 s (connection lost or controller stopped)")
+               and 1.5 <= took < 5.0 for message, took in raised)
+    assert arm.unresponsive and len(arm.unanswered) == 1
+    assert arm.robot.join_motion(timeout=10.0) and arm.unanswered[0].wait(10.0)
+    assert np.allclose(arm.joints(), arm.home_joints, atol=0.02)
 
 
 @pytest.mark.parametrize("robot", ["panda", "fr3"])

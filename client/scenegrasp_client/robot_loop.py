@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -187,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from scenegrasp_client.adapters.franky import ArmError, ArmSettings, FrankyArm
 
-    planner, attempts = None, []
+    planner, arm, attempts = None, None, []
 
     def report(attempt: Attempt) -> None:
         attempts.append(attempt)
@@ -213,6 +214,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:  # the attempts made, also when the loop ended early
             with open(args.out, "w") as f:
                 json.dump([asdict(a) for a in attempts], f, indent=1)
+        if arm is not None and arm.unresponsive:  # destroying its franky Robot would wait for the arm for ever
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(1)
     return 0
 
 

@@ -28,6 +28,17 @@ WRIST_REACH) is refused without moving: franky-sim accepts one and swings the ar
 limits, in a different tangle each time, from which a joint motion home does not always come back;
 a real arm would stop on a joint-limit reflex somewhere on the way. A lost connection or a gripper
 fault raises ArmError.
+
+Bounded waits: every motion and gripper command runs through franky's asynchronous calls
+(``Robot.move(..., asynchronous=True)`` and ``join_motion(timeout)``, ``Gripper.*_async`` and
+``BoolFuture.wait(timeout)``), so that a robot that stops answering raises ArmError after
+``ArmSettings.timeout_s`` instead of blocking its caller for ever. That is what franky-sim does
+when its simulation stops stepping: the state reads still return the last state, and a blocking
+``move`` or ``gripper.move`` never returns (measured: more than 120 s). libfranka's control thread
+then still waits for the answer, and destroying franky's Robot joins that thread (as destroying
+a gripper command's future waits for its answer), so an arm that has timed out is marked
+``unresponsive``, keeps its unanswered gripper futures (``unanswered``), and is never destroyed:
+the robot loop leaves its process without it (``os._exit``).
 """
 
 from __future__ import annotations
@@ -59,7 +70,10 @@ class ArmSettings:
     m/s; grasp_force in N (70 N: the Franka Hand's continuous grasping force, which the floating
     hand of the simulated benchmark squeezes with too; 140 N at most);
     width_tolerance in m: how much wider than planned the fingers may stop and still count as the
-    planned contact; realtime: enforce a PREEMPT_RT kernel (a real robot PC) or not (simulation).
+    planned contact; realtime: enforce a PREEMPT_RT kernel (a real robot PC) or not (simulation);
+    timeout_s: the longest one motion or gripper command may take before the arm counts as lost
+    (60 s; in franky-sim joint 1 swung by 2.5 rad took 9.8 s at relative dynamics 0.15 and 25 s at
+    0.05: raise it for slower dynamics).
     """
 
     relative_dynamics: float = 0.15
@@ -67,6 +81,7 @@ class ArmSettings:
     grasp_force: float = 70.0
     width_tolerance: float = 0.01
     realtime: bool = True
+    timeout_s: float = 60.0
 
 
 class FrankyArm:
@@ -91,6 +106,8 @@ class FrankyArm:
         finally:
             self._scheduling_back()
         self.held_width_max = 0.0  # m, the widest finger stance that counts as held (set by each close)
+        self.unresponsive = False  # a command went unanswered for settings.timeout_s: this arm must not be destroyed
+        self.unanswered: list = []  # gripper futures that timed out, kept: destroying one waits for its answer
         self.reset_diagnostics()
 
     def reset_diagnostics(self) -> None:
@@ -129,10 +146,9 @@ class FrankyArm:
         """Run ``motion``; ``miss()`` says how far from its target the arm stands ("" if arrived).
         A failure's reason, prefixed by ``what``, goes to ``errors``."""
         try:
-            try:
-                self.robot.move(motion)
-            finally:
-                self._scheduling_back()
+            self.robot.move(motion, asynchronous=True)  # franky runs it in a thread of its own
+            if not self.robot.join_motion(timeout=self.settings.timeout_s):
+                raise self._lost(what)
             self._wait_still()
             error = miss()
         except self.franky.ControlException as exc:
@@ -149,12 +165,17 @@ class FrankyArm:
             self.errors.append(f"{what}: {error}")
         return not error
 
+    def _lost(self, what: str) -> ArmError:
+        self.unresponsive = True
+        return ArmError(f"{what}: no answer from the robot within {self.settings.timeout_s:g} s (connection lost or controller stopped)")
+
     def _scheduling_back(self) -> None:
         """Without ``realtime`` (simulation), put the calling thread back on the ordinary scheduler.
-        libfranka raises the thread that runs a motion to SCHED_FIFO 99 whenever it may, even with
-        RealtimeConfig.Ignore (here: as root). Threads and processes that thread starts later
-        inherit that priority (torch's threads, a server's process). Spinning at FIFO 99 on two
-        cores, they starved everything else: a test's server hung for 15 minutes."""
+        libfranka raises the thread that connects or runs a motion to SCHED_FIFO 99 whenever it may,
+        even with RealtimeConfig.Ignore (here: as root). Threads and processes that thread starts
+        later inherit that priority (torch's threads, a server's process). Spinning at FIFO 99 on
+        two cores, they starved everything else: a test's server hung for 15 minutes. Motions run
+        in franky's own thread (asynchronous), so only the connection needs this."""
         if not self.settings.realtime and os.sched_getscheduler(0) != os.SCHED_OTHER:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
@@ -201,15 +222,20 @@ class FrankyArm:
             self._recover()
         raise ArmError(f"cannot move home: {self.last_error}")
 
-    def _gripper(self, call, *args, **kwargs):
+    def _gripper(self, command, *args, **kwargs) -> bool:
+        """Run the gripper's asynchronous ``command`` (``move_async``, ``grasp_async``); its result."""
         try:
-            return call(*args, **kwargs)
+            future = command(*args, **kwargs)
+            if not future.wait(self.settings.timeout_s):
+                self.unanswered.append(future)
+                raise self._lost(f"gripper {command.__name__.removesuffix('_async')}")
+            return future.get()
         except self._faults as exc:
             raise ArmError(f"gripper: {exc}") from exc
 
     def open_gripper(self, width: float) -> None:
         width = float(np.clip(width, 0.0, self.max_width))
-        if not self._gripper(self.gripper.move, width, self.settings.gripper_speed):
+        if not self._gripper(self.gripper.move_async, width, self.settings.gripper_speed):
             raise ArmError(f"gripper: cannot open to {width * 1000:.0f} mm")
 
     def close_gripper(self, width: float) -> bool:
@@ -217,11 +243,14 @@ class FrankyArm:
         fingers stopped on something no wider than planned plus ``settings.width_tolerance``."""
         s = self.settings
         self.held_width_max = float(width) + s.width_tolerance
-        self._gripper(self.gripper.grasp, 0.0, s.gripper_speed, s.grasp_force,
+        self._gripper(self.gripper.grasp_async, 0.0, s.gripper_speed, s.grasp_force,
                       epsilon_inner=0.0, epsilon_outer=self.held_width_max)
         return self.holding()
 
     def holding(self) -> bool:
         """The fingers stand between HELD_MIN_WIDTH and the width allowed by the last close."""
-        self.last_close_width = float(self._gripper(lambda: self.gripper.width))
+        try:
+            self.last_close_width = float(self.gripper.width)  # a read: libfranka times it out (1 s)
+        except self._faults as exc:
+            raise ArmError(f"gripper: {exc}") from exc
         return HELD_MIN_WIDTH <= self.last_close_width <= self.held_width_max

@@ -131,9 +131,20 @@ class FrankyCell:
         self.lock = threading.Lock()
         self._view = SimpleNamespace(model=self.model, data=mujoco.MjData(self.model), objects=objects)
         self._renderer: DepthRenderer | None = None
-        self._running, self.failure = True, ""
+        self.failure = ""
+        self.resume()
+
+    def resume(self) -> None:
+        """Step the simulation in real time, in a thread (from __init__ on)."""
+        self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
+
+    def pause(self) -> None:
+        """Stop stepping: the robot stops answering commands and streaming its state, as a controller
+        that hangs would (its connections stay open)."""
+        self._running = False
+        self._thread.join()
 
     def _loop(self) -> None:
         tick = time.perf_counter()
@@ -152,8 +163,7 @@ class FrankyCell:
                 tick = time.perf_counter()
 
     def close(self) -> None:
-        self._running = False
-        self._thread.join()
+        self.pause()
         if self._renderer is not None:
             self._renderer.close()
         self.server.cleanup()
