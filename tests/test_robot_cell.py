@@ -64,36 +64,43 @@ def test_moves_report_arrival_and_the_hand_camera_follows_the_hand(cell_and_arm)
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
+COMMANDS = {"joint move": lambda arm: arm.move_home(), "gripper move": lambda arm: arm.open_gripper(0.05)}
+
+
 @pytest.mark.parametrize("cell_and_arm", [""], indirect=True)
-def test_an_arm_that_stops_answering_raises_after_the_timeout(cell_and_arm):
+@pytest.mark.parametrize("what", COMMANDS)
+def test_an_arm_that_stops_answering_raises_after_the_timeout(cell_and_arm, what):
     """franky-sim stops stepping: a blocking franky move or gripper command would never return.
-    The commands run in a thread, so that one that hangs fails the test instead of the suite."""
+    The command runs in a thread, so that one that hangs fails the test instead of the suite."""
     cell, arm = cell_and_arm
     arm.settings = replace(SIM, timeout_s=1.5)
     raised = []
 
-    def commands():
-        for command in (arm.move_home, lambda: arm.open_gripper(0.05)):
-            start = time.monotonic()
-            try:
-                command()
-            except ArmError as exc:
-                raised.append((str(exc), time.monotonic() - start))
+    def command():
+        start = time.monotonic()
+        try:
+            COMMANDS[what](arm)
+        except ArmError as exc:
+            raised.append((str(exc), time.monotonic() - start))
 
-    worker = threading.Thread(target=commands, daemon=True)
+    worker = threading.Thread(target=command, daemon=True)
     cell.pause()
     try:
         worker.start()
         worker.join(10.0)
-        assert not worker.is_alive(), "a command still waited for the arm after 10 s"
+        assert not worker.is_alive(), f"{what} still waited for the arm after 10 s"
+        (message, took), = raised
+        assert message == f"{what}: no answer from the robot within 1.5 s (connection lost or controller stopped)"
+        assert 1.5 <= took < 5.0 and arm.unresponsive
+        for other in COMMANDS.values():  # refused at once: a gripper command would wait for the last one
+            with pytest.raises(ArmError, match="stopped answering earlier"):
+                other(arm)
     finally:
-        cell.resume()  # the commands left waiting get their answers, so franky's objects can be destroyed
-    assert [message.split(":")[0] for message, _ in raised] == ["joint move", "gripper move"]
-    assert all(message.endswith(": no answer from the robot within 1.5 s (connection lost or controller stopped)")
-               and 1.5 <= took < 5.0 for message, took in raised)
-    assert arm.unresponsive and len(arm.unanswered) == 1
-    assert arm.robot.join_motion(timeout=10.0) and arm.unanswered[0].wait(10.0)
-    assert np.allclose(arm.joints(), arm.home_joints, atol=0.02)
+        cell.resume()  # what was left waiting gets its answer, so franky's objects can be destroyed
+    assert arm.robot.join_motion(timeout=10.0) and all(future.wait(10.0) for future in arm.unanswered)
+    assert len(arm.unanswered) == (what == "gripper move")
+    if what == "joint move":
+        assert np.allclose(arm.joints(), arm.home_joints, atol=0.02)
 
 
 @pytest.mark.parametrize("robot", ["panda", "fr3"])

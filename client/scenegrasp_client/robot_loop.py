@@ -196,24 +196,26 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         try:
-            with open(args.cell) as f:
-                cell = RobotCell.from_json(json.load(f))
-        except KeyError as exc:  # a pose without position_m or orientation_xyzw
-            raise ValueError(f"--cell {args.cell}: {exc.args[0]!r} is missing") from exc
-        except (OSError, ValueError, TypeError) as exc:  # ValueError: bad JSON too
-            raise ValueError(f"--cell {args.cell}: {exc}") from exc
-        planner = PlannerClient(args.planner, overload_retries=OVERLOAD_RETRIES)  # a shared planner may be busy
-        arm = FrankyArm(args.robot, ArmSettings(relative_dynamics=args.dynamics, realtime=not args.no_realtime))
-        clear_table(arm, HttpDepthCamera(args.camera), planner, cell, args.method, args.attempts, on_attempt=report)
-    except (ArmError, PlannerError, RuntimeError, ValueError, requests.RequestException) as exc:
-        print(f"scenegrasp-robot: {exc}", file=sys.stderr)
-        return 1
+            try:
+                with open(args.cell) as f:
+                    cell = RobotCell.from_json(json.load(f))
+            except KeyError as exc:  # a pose without position_m or orientation_xyzw
+                raise ValueError(f"--cell {args.cell}: {exc.args[0]!r} is missing") from exc
+            except (OSError, ValueError, TypeError) as exc:  # ValueError: bad JSON too
+                raise ValueError(f"--cell {args.cell}: {exc}") from exc
+            planner = PlannerClient(args.planner, overload_retries=OVERLOAD_RETRIES)  # a shared planner may be busy
+            arm = FrankyArm(args.robot, ArmSettings(relative_dynamics=args.dynamics, realtime=not args.no_realtime))
+            clear_table(arm, HttpDepthCamera(args.camera), planner, cell, args.method, args.attempts, on_attempt=report)
+        except (ArmError, PlannerError, RuntimeError, ValueError, requests.RequestException) as exc:
+            print(f"scenegrasp-robot: {exc}", file=sys.stderr)
+            return 1
+        finally:
+            if planner is not None:
+                planner.close()
+            if args.out:  # the attempts made, also when the loop ended early
+                with open(args.out, "w") as f:
+                    json.dump([asdict(a) for a in attempts], f, indent=1)
     finally:
-        if planner is not None:
-            planner.close()
-        if args.out:  # the attempts made, also when the loop ended early
-            with open(args.out, "w") as f:
-                json.dump([asdict(a) for a in attempts], f, indent=1)
         if arm is not None and arm.unresponsive:  # destroying its franky Robot would wait for the arm for ever
             sys.stdout.flush()
             sys.stderr.flush()

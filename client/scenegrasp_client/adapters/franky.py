@@ -31,19 +31,22 @@ fault raises ArmError.
 
 Bounded waits: every motion and gripper command runs through franky's asynchronous calls
 (``Robot.move(..., asynchronous=True)`` and ``join_motion(timeout)``, ``Gripper.*_async`` and
-``BoolFuture.wait(timeout)``), so that a robot that stops answering raises ArmError after
-``ArmSettings.timeout_s`` instead of blocking its caller for ever. That is what franky-sim does
-when its simulation stops stepping: the state reads still return the last state, and a blocking
-``move`` or ``gripper.move`` never returns (measured: more than 120 s). libfranka's control thread
-then still waits for the answer, and destroying franky's Robot joins that thread (as destroying
-a gripper command's future waits for its answer), so an arm that has timed out is marked
-``unresponsive``, keeps its unanswered gripper futures (``unanswered``), and is never destroyed:
-the robot loop leaves its process without it (``os._exit``).
+``BoolFuture.wait(timeout)``), and the error recovery, which has no asynchronous variant, in a
+thread of its own; so a robot that stops answering raises ArmError after
+``ArmSettings.command_timeout_s`` instead of blocking its caller for ever. That is what franky-sim
+does when its simulation stops stepping: the state reads still return the last state, and a
+blocking ``move`` or ``gripper.move`` never returns (measured: more than 120 s). libfranka's
+thread then still waits for the answer, and destroying franky's Robot joins it (and, measured,
+dropping a gripper command's future waited for its answer), so an arm that has timed out is
+marked ``unresponsive``, refuses every later command, keeps its unanswered gripper futures
+(``unanswered``), and is never destroyed: the robot loop leaves its process without it
+(``os._exit``). Connecting is not bounded here; libfranka's own connection timeout applies.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import dataclass
 
@@ -55,6 +58,7 @@ HELD_MIN_WIDTH = 0.003  # m, fingers closed narrower than this hold nothing (an 
 STILL_SPEED, STILL_TIMEOUT = 0.005, 2.0  # rad/s, s: a motion is over when every joint is this slow (or after the timeout)
 HOME_TRIES = 3
 ARRIVED_M, ARRIVED_RAD, ARRIVED_JOINT_RAD = 0.005, np.deg2rad(3.0), 0.02  # a motion arrived when the arm stands this close
+TIMEOUT_S, TIMEOUT_S_AT_FULL_DYNAMICS = 60.0, 6.0  # s: the default command timeout, max(TIMEOUT_S, this / relative_dynamics)
 
 
 class ArmError(RuntimeError):
@@ -71,9 +75,9 @@ class ArmSettings:
     hand of the simulated benchmark squeezes with too; 140 N at most);
     width_tolerance in m: how much wider than planned the fingers may stop and still count as the
     planned contact; realtime: enforce a PREEMPT_RT kernel (a real robot PC) or not (simulation);
-    timeout_s: the longest one motion or gripper command may take before the arm counts as lost
-    (60 s; in franky-sim joint 1 swung by 2.5 rad took 9.8 s at relative dynamics 0.15 and 25 s at
-    0.05: raise it for slower dynamics).
+    timeout_s: the longest one motion, gripper command or error recovery may take before the arm
+    counts as lost; None (the default): 60 s, or 6 s / relative_dynamics where that is longer (in
+    franky-sim joint 1 swung by 2.5 rad took 9.8 s at relative dynamics 0.15 and 25 s at 0.05).
     """
 
     relative_dynamics: float = 0.15
@@ -81,7 +85,13 @@ class ArmSettings:
     grasp_force: float = 70.0
     width_tolerance: float = 0.01
     realtime: bool = True
-    timeout_s: float = 60.0
+    timeout_s: float | None = None
+
+    @property
+    def command_timeout_s(self) -> float:
+        if self.timeout_s is not None:
+            return self.timeout_s
+        return max(TIMEOUT_S, TIMEOUT_S_AT_FULL_DYNAMICS / self.relative_dynamics)
 
 
 class FrankyArm:
@@ -106,7 +116,7 @@ class FrankyArm:
         finally:
             self._scheduling_back()
         self.held_width_max = 0.0  # m, the widest finger stance that counts as held (set by each close)
-        self.unresponsive = False  # a command went unanswered for settings.timeout_s: this arm must not be destroyed
+        self.unresponsive = False  # a command went unanswered for its timeout: refuse more, never destroy this arm
         self.unanswered: list = []  # gripper futures that timed out, kept: destroying one waits for its answer
         self.reset_diagnostics()
 
@@ -145,9 +155,10 @@ class FrankyArm:
     def _move(self, motion, miss, what: str) -> bool:
         """Run ``motion``; ``miss()`` says how far from its target the arm stands ("" if arrived).
         A failure's reason, prefixed by ``what``, goes to ``errors``."""
+        self._check_answering()
         try:
             self.robot.move(motion, asynchronous=True)  # franky runs it in a thread of its own
-            if not self.robot.join_motion(timeout=self.settings.timeout_s):
+            if not self.robot.join_motion(timeout=self.settings.command_timeout_s):
                 raise self._lost(what)
             self._wait_still()
             error = miss()
@@ -167,23 +178,44 @@ class FrankyArm:
 
     def _lost(self, what: str) -> ArmError:
         self.unresponsive = True
-        return ArmError(f"{what}: no answer from the robot within {self.settings.timeout_s:g} s (connection lost or controller stopped)")
+        return ArmError(f"{what}: no answer from the robot within {self.settings.command_timeout_s:g} s "
+                        "(connection lost or controller stopped)")
+
+    def _check_answering(self) -> None:
+        if self.unresponsive:
+            raise ArmError("the robot stopped answering earlier: a person must look")
 
     def _scheduling_back(self) -> None:
         """Without ``realtime`` (simulation), put the calling thread back on the ordinary scheduler.
         libfranka raises the thread that connects or runs a motion to SCHED_FIFO 99 whenever it may,
         even with RealtimeConfig.Ignore (here: as root). Threads and processes that thread starts
         later inherit that priority (torch's threads, a server's process). Spinning at FIFO 99 on
-        two cores, they starved everything else: a test's server hung for 15 minutes. Motions run
-        in franky's own thread (asynchronous), so only the connection needs this."""
+        two cores, they starved everything else: a test's server hung for 15 minutes. (Through
+        asynchronous motions the calling thread stayed on the ordinary scheduler: measured.)"""
         if not self.settings.realtime and os.sched_getscheduler(0) != os.SCHED_OTHER:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
     def _recover(self) -> None:
-        try:
-            self.robot.recover_from_errors()
-        except self._faults as exc:
-            raise ArmError(f"cannot recover the arm: {exc}") from exc
+        """franky's error recovery, waited for at most the command timeout in a daemon thread:
+        franky has no asynchronous variant, and a thread left waiting must not hold up the exit."""
+        self._check_answering()
+        outcome: list = []
+
+        def recover() -> None:
+            try:
+                outcome.append(self.robot.recover_from_errors())
+            except Exception as exc:  # raised here, in the caller's thread
+                outcome.append(exc)
+
+        worker = threading.Thread(target=recover, daemon=True)
+        worker.start()
+        worker.join(self.settings.command_timeout_s)
+        if worker.is_alive():
+            raise self._lost("error recovery")
+        if isinstance(outcome[0], self._faults):
+            raise ArmError(f"cannot recover the arm: {outcome[0]}") from outcome[0]
+        if isinstance(outcome[0], Exception):
+            raise outcome[0]
 
     def move_to(self, tcp_pose: np.ndarray) -> bool:
         """Straight-line Cartesian motion of the TCP to ``tcp_pose`` (4, 4), base frame."""
@@ -224,9 +256,10 @@ class FrankyArm:
 
     def _gripper(self, command, *args, **kwargs) -> bool:
         """Run the gripper's asynchronous ``command`` (``move_async``, ``grasp_async``); its result."""
+        self._check_answering()
         try:
             future = command(*args, **kwargs)
-            if not future.wait(self.settings.timeout_s):
+            if not future.wait(self.settings.command_timeout_s):
                 self.unanswered.append(future)
                 raise self._lost(f"gripper {command.__name__.removesuffix('_async')}")
             return future.get()

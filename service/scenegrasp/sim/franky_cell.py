@@ -136,6 +136,8 @@ class FrankyCell:
 
     def resume(self) -> None:
         """Step the simulation in real time, in a thread (from __init__ on)."""
+        if getattr(self, "_running", False):
+            return
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
