@@ -204,7 +204,7 @@ class FrankyArm:
         def recover() -> None:
             try:
                 outcome.append(self.robot.recover_from_errors())
-            except Exception as exc:  # raised here, in the caller's thread
+            except Exception as exc:  # raised again below, in the caller's thread
                 outcome.append(exc)
 
         worker = threading.Thread(target=recover, daemon=True)

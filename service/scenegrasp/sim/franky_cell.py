@@ -131,12 +131,12 @@ class FrankyCell:
         self.lock = threading.Lock()
         self._view = SimpleNamespace(model=self.model, data=mujoco.MjData(self.model), objects=objects)
         self._renderer: DepthRenderer | None = None
-        self.failure = ""
+        self.failure, self._running = "", False
         self.resume()
 
     def resume(self) -> None:
         """Step the simulation in real time, in a thread (from __init__ on)."""
-        if getattr(self, "_running", False):
+        if self._running:
             return
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
