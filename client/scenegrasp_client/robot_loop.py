@@ -171,6 +171,17 @@ def _attempt(k: int, arm, camera: DepthCamera, planner: PlannerClient, cell: Rob
     return attempt
 
 
+def _read_cell(path: str) -> RobotCell:
+    """The robot cell file at ``path``; a ValueError naming the file and what is wrong with it."""
+    try:
+        with open(path) as f:
+            return RobotCell.from_json(json.load(f))
+    except KeyError as exc:  # a pose without position_m or orientation_xyzw
+        raise ValueError(f"--cell {path}: {exc.args[0]!r} is missing") from exc
+    except (OSError, ValueError, TypeError) as exc:  # ValueError: bad JSON too
+        raise ValueError(f"--cell {path}: {exc}") from exc
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="scenegrasp-robot", description=__doc__.split("\n")[0])
     p.add_argument("--cell", required=True, help="the robot cell file (JSON, robot_loop.RobotCell)")
@@ -196,13 +207,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         try:
-            try:
-                with open(args.cell) as f:
-                    cell = RobotCell.from_json(json.load(f))
-            except KeyError as exc:  # a pose without position_m or orientation_xyzw
-                raise ValueError(f"--cell {args.cell}: {exc.args[0]!r} is missing") from exc
-            except (OSError, ValueError, TypeError) as exc:  # ValueError: bad JSON too
-                raise ValueError(f"--cell {args.cell}: {exc}") from exc
+            cell = _read_cell(args.cell)
             planner = PlannerClient(args.planner, overload_retries=OVERLOAD_RETRIES)  # a shared planner may be busy
             arm = FrankyArm(args.robot, ArmSettings(relative_dynamics=args.dynamics, realtime=not args.no_realtime))
             clear_table(arm, HttpDepthCamera(args.camera), planner, cell, args.method, args.attempts, on_attempt=report)

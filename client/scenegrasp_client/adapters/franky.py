@@ -130,12 +130,13 @@ class FrankyArm:
     def last_error(self) -> str:
         return self.errors[-1] if self.errors else ""
 
-    def _state(self, read):
-        """``read()`` of the robot's measured state; a lost connection raises ArmError."""
+    def _state(self, read, what: str = "cannot read the arm's state"):
+        """``read()`` of the robot's or the gripper's measured state; a lost connection raises
+        ArmError, its message prefixed by ``what``."""
         try:
             return read()
         except self._faults as exc:
-            raise ArmError(f"cannot read the arm's state: {exc}") from exc
+            raise ArmError(f"{what}: {exc}") from exc
 
     def tcp_pose(self) -> np.ndarray:
         """(4, 4) the TCP in the robot base frame, from the robot's measured state."""
@@ -282,8 +283,5 @@ class FrankyArm:
 
     def holding(self) -> bool:
         """The fingers stand between HELD_MIN_WIDTH and the width allowed by the last close."""
-        try:
-            self.last_close_width = float(self.gripper.width)  # a read: libfranka times it out (1 s)
-        except self._faults as exc:
-            raise ArmError(f"gripper: {exc}") from exc
+        self.last_close_width = float(self._state(lambda: self.gripper.width, "gripper"))  # libfranka times a read out (1 s)
         return HELD_MIN_WIDTH <= self.last_close_width <= self.held_width_max

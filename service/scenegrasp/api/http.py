@@ -92,10 +92,10 @@ class FrontGate:
         self.app, self.service, self.token = app, service, token
 
     async def __call__(self, scope, receive, send):
-        refusal = self._refusal(Request(scope)) if scope["type"] == "http" else None
+        refusal = self._gate(Request(scope)) if scope["type"] == "http" else None
         await (self.app if refusal is None else refusal)(scope, receive, send)
 
-    def _refusal(self, request: Request) -> JSONResponse | None:
+    def _gate(self, request: Request) -> JSONResponse | None:
         request_id = request.headers.get("x-request-id", "")
         if request.url.path != "/healthz" and not token_matches(self.token, request.headers.get("authorization")):
             self.service.observe("http", "unknown", "unauthenticated", 0.0)
