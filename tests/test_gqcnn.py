@@ -252,6 +252,36 @@ def test_fully_convolutional_equals_crop_by_crop():
         assert torch.allclose(net.crop_logits(crop[None])[0], dense[:, i, j], atol=1e-5)
 
 
+@pytest.mark.parametrize("height, width", [(CROP + 12, CROP + 8), (CROP + 16, CROP + 32), (CROP + 5, CROP + 31)])
+def test_dense_evaluation_pads_to_few_shapes_and_gives_the_unpadded_logits(height, width):
+    """FCGQCNN.dense: the logits of forward on the image as it is, over a grid of its own size,
+    computed on an input padded up to a multiple of SHAPE_STEP."""
+    torch.manual_seed(0)
+    net = fcgqcnn.FCGQCNN(0.5).eval()
+    image = torch.rand(3, 1, height, width) * 0.05
+    seen = []
+    handle = net.features[0].register_forward_hook(lambda module, args, out: seen.append(args[0].shape[-2:]))
+    with torch.inference_mode():
+        dense, plain = net.dense(image), net(image)
+    handle.remove()
+    assert seen[0][0] % fcgqcnn.SHAPE_STEP == 0 and seen[0][1] % fcgqcnn.SHAPE_STEP == 0
+    assert dense.shape == plain.shape and torch.allclose(dense, plain, atol=1e-5)
+
+
+def test_jaw_opening_spans_the_object_the_fingertips_reach():
+    """A 4 cm bar across the closing axis, 2 cm proud of a floor: the jaws open to its width plus
+    the margin at a depth that reaches it, the whole stroke at a depth that reaches nothing."""
+    from scenegrasp.core import hand
+    from scenegrasp.core.grasping.policy import WIDTH_MARGIN, jaw_openings
+
+    image = np.full((80, 80), 0.62, np.float32)
+    image[:, 32:48] = 0.60  # 16 px = 4 cm wide along u
+    u, v = np.array([39.5, 39.5]), np.array([40.0, 40.0])
+    widths = jaw_openings(image, u, v, np.zeros(2), np.array([0.61, 0.55 - hand.FINGERTIP_BEYOND_TCP]))
+    assert widths[0] == pytest.approx(16 * PIXEL_SIZE + WIDTH_MARGIN, abs=PIXEL_SIZE)
+    assert widths[1] == hand.MAX_OPENING
+
+
 def test_crops_subtract_the_grasp_depth():
     image = np.arange(100 * 100, dtype=np.float32).reshape(100, 100) * 1e-4
     crops = extract_crops(image, np.array([10]), np.array([20]), np.array([0.5]))

@@ -23,6 +23,7 @@ from scenegrasp.core.grasping.image_grasps import CROP, N_ANGLES, PIXEL_SIZE, ST
 
 DEPTH_CLIP = 0.10  # m
 DEPTH_SCALE = 20.0  # 1/m: +-5 cm becomes +-1
+SHAPE_STEP = 16  # px: dense inputs are padded up to a multiple of this (FCGQCNN.dense)
 
 
 class FCGQCNN(nn.Module):
@@ -48,6 +49,16 @@ class FCGQCNN(nn.Module):
         """(N, 1, H, W) depth minus grasp depth (m) -> (N, N_ANGLES, H', W') success logits."""
         x = relative_depth.clamp(-DEPTH_CLIP, DEPTH_CLIP) * DEPTH_SCALE
         return self.head(self.features(x))
+
+    def dense(self, relative_depth: torch.Tensor) -> torch.Tensor:
+        """``forward`` over whole metric images (N, 1, H, W), padded at the bottom and right (edge
+        values) up to a multiple of SHAPE_STEP and cut back to the unpadded output grid: the same
+        logits, since every output cell sees only its own crop. oneDNN builds and keeps kernels for
+        every input shape it meets, and the metric images of real scenes come in any size: 1,500
+        random sizes grew the process by 560 MB and still rising, padded ones held at 400 MB."""
+        h, w = relative_depth.shape[-2:]
+        padded = nn.functional.pad(relative_depth, (0, -w % SHAPE_STEP, 0, -h % SHAPE_STEP), mode="replicate")
+        return self.forward(padded.contiguous(memory_format=torch.channels_last))[..., : (h - CROP) // STRIDE + 1, : (w - CROP) // STRIDE + 1]
 
     def crop_logits(self, crops: torch.Tensor) -> torch.Tensor:
         """(N, CROP, CROP) crops -> (N, N_ANGLES) logits."""

@@ -144,8 +144,7 @@ class GraspPolicy:
         t1 = time.perf_counter()
         with inference(self.device, self.precision):
             x = torch.from_numpy(image)[None, None].to(self.device) - torch.from_numpy(depths.astype(np.float32)).to(self.device)[:, None, None, None]
-            x = x.contiguous(memory_format=torch.channels_last)
-            prob = torch.sigmoid(self.net(x).float()).cpu().numpy()  # (D, A, H', W')
+            prob = torch.sigmoid(self.net.dense(x).float()).cpu().numpy()  # (D, A, H', W')
         assert prob.shape[2:] == u.shape, "crop_centres disagrees with the network's output grid"
         t2 = time.perf_counter()
         surface = image[centre]  # (H', W') depth seen there
@@ -162,8 +161,8 @@ class GraspPolicy:
         us, vs = u[rows, cols], v[rows, cols]
         angles, gdepths = bin_angles()[bins], depths[d_best[bins, rows, cols]]
         poses = image_grasp_poses(us, vs, angles, gdepths + shift[rows, cols], metric, camera_pose)
-        widths = [_jaw_opening(image, us[k], vs[k], angles[k], gdepths[k]) for k in range(len(angles))]
-        out = [Grasp(poses[k], widths[k], float(q[bins[k], rows[k], cols[k]]), obj_id, "") for k in range(len(angles))]
+        widths = jaw_openings(image, us, vs, angles, gdepths)
+        out = [Grasp(poses[k], float(widths[k]), float(q[bins[k], rows[k], cols[k]]), obj_id, "") for k in range(len(angles))]
         timings["resample"] += t1 - t0
         timings["network"] += t2 - t1
         timings["select"] += time.perf_counter() - t2
@@ -210,13 +209,13 @@ def greedy_nms(q: np.ndarray, radius: float, angle_separation: int, top_k: int) 
     return tuple(np.array([k[i] for k in kept], dtype=int) for i in range(3))
 
 
-def _jaw_opening(image: np.ndarray, u: float, v: float, angle: float, depth: float) -> float:
-    """Pre-grasp jaw opening (m): twice the farthest point along the closing axis, within the
-    stroke, whose surface the fingertips would reach at this grasp depth, plus WIDTH_MARGIN."""
-    offsets = np.arange(-hand.MAX_OPENING / 2, hand.MAX_OPENING / 2 + 1e-9, PIXEL_SIZE / 2)
-    cols = np.clip(np.round(u + offsets / PIXEL_SIZE * np.cos(angle)).astype(int), 0, image.shape[1] - 1)
-    rows = np.clip(np.round(v + offsets / PIXEL_SIZE * np.sin(angle)).astype(int), 0, image.shape[0] - 1)
-    reached = image[rows, cols] < depth + hand.FINGERTIP_BEYOND_TCP
-    if not reached.any():
-        return hand.MAX_OPENING
-    return float(min(2 * np.abs(offsets[reached]).max() + WIDTH_MARGIN, hand.MAX_OPENING))
+def jaw_openings(image: np.ndarray, u: np.ndarray, v: np.ndarray, angles: np.ndarray, depths: np.ndarray) -> np.ndarray:
+    """(G,) pre-grasp jaw openings (m) of G image grasps on a metric ``image`` (H, W): twice the
+    farthest point along each closing axis, within the stroke, whose surface the fingertips would
+    reach at the grasp's depth, plus WIDTH_MARGIN; the whole stroke where none is reached."""
+    offsets = np.arange(-hand.MAX_OPENING / 2, hand.MAX_OPENING / 2 + 1e-9, PIXEL_SIZE / 2)  # (K,) m along the closing axis
+    cols = np.clip(np.round(u[:, None] + offsets / PIXEL_SIZE * np.cos(angles)[:, None]).astype(int), 0, image.shape[1] - 1)
+    rows = np.clip(np.round(v[:, None] + offsets / PIXEL_SIZE * np.sin(angles)[:, None]).astype(int), 0, image.shape[0] - 1)
+    reached = image[rows, cols] < depths[:, None] + hand.FINGERTIP_BEYOND_TCP  # (G, K)
+    farthest = np.where(reached, np.abs(offsets), 0.0).max(axis=1, initial=0.0)
+    return np.where(reached.any(axis=1), np.minimum(2 * farthest + WIDTH_MARGIN, hand.MAX_OPENING), hand.MAX_OPENING)
