@@ -118,6 +118,15 @@ def serve(
         log.info("stopped")
 
 
+def free_ports(count: int) -> list[int]:
+    """``count`` different loopback ports that were free a moment ago (all held open at once, so they differ)."""
+    with contextlib.ExitStack() as held:
+        sockets = [held.enter_context(socket.socket()) for _ in range(count)]
+        for s in sockets:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in sockets]
+
+
 @contextlib.contextmanager
 def loopback_server(
     timeout_s: float = 300,
@@ -137,10 +146,7 @@ def loopback_server(
     exits or is not ready within ``timeout_s``."""
     import requests
 
-    with socket.socket() as first, socket.socket() as second:  # both held open, so the two ports differ
-        first.bind(("127.0.0.1", 0))
-        second.bind(("127.0.0.1", 0))
-        ports = [first.getsockname()[1], second.getsockname()[1]]
+    ports = free_ports(2)
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen(
             [

@@ -1,0 +1,87 @@
+"""The serving image, built with podman (scripts/image.sh) and run as a user runs it: ready, plans
+over HTTP and gRPC from a client outside the container, CPU-only, not root, and drains and exits
+0 on SIGTERM."""
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import requests
+
+from scenegrasp.api.server import GRACE_S, free_ports
+from scenegrasp.core.frame import Frame
+from scenegrasp_client import PlannerClient
+
+pytestmark = [pytest.mark.slow, pytest.mark.container]
+ROOT = Path(__file__).resolve().parents[1]
+TAG = "localhost/scenegrasp:test"
+CONF = {"CONTAINERS_CONF": str(ROOT / "deploy/podman/containers.conf")}
+
+
+def podman(*args, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run(["podman", *args], capture_output=True, text=True, env=os.environ | CONF, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def image() -> str:
+    """The image, built from this checkout (the host's pip configuration passed in: --host-pip)."""
+    build = subprocess.run(["bash", "scripts/image.sh", "--host-pip", TAG], cwd=ROOT, capture_output=True, text=True, timeout=2400)
+    assert build.returncode == 0, build.stdout[-2000:] + build.stderr[-4000:]
+    print(build.stdout.strip())  # the image's size (pytest -s shows it)
+    return TAG
+
+
+def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image):
+    http_port, grpc_port = free_ports(2)
+    name = f"scenegrasp-test-{http_port}"
+    started = podman(
+        "run",
+        "--detach",
+        "--name",
+        name,
+        "--network",
+        "host",
+        image,
+        "serve",
+        "--host",
+        "127.0.0.1",
+        "--http-port",
+        str(http_port),
+        "--grpc-port",
+        str(grpc_port),
+        "--device",
+        "cpu",
+    )
+    assert started.returncode == 0, started.stderr
+    try:
+        deadline = time.monotonic() + 300
+        while True:
+            try:
+                if requests.get(f"http://127.0.0.1:{http_port}/readyz", timeout=2).status_code == 200:
+                    break
+            except requests.ConnectionError:
+                pass
+            assert time.monotonic() < deadline, "not ready in 300 s:\n" + podman("logs", name).stderr[-3000:]
+            assert podman("inspect", "--format", "{{.State.Running}}", name).stdout.strip() == "true", podman("logs", name).stderr[-3000:]
+            time.sleep(1)
+        frame = Frame.load(ROOT / "tests/data/mustard_45.npz")  # a simulated frame, with its cell
+        answers = [
+            PlannerClient(url).plan(frame.depth, frame.K, frame.camera_pose, method="stg", cell=frame.cell.to_dict())
+            for url in (f"http://127.0.0.1:{http_port}", f"grpc://127.0.0.1:{grpc_port}")
+        ]
+        for answer in answers:
+            assert answer.grasps and all(0 < g.width <= 0.08 for g in answer.grasps)
+        assert np.allclose(answers[0].grasps[0].pose, answers[1].grasps[0].pose, atol=1e-6)  # one planner behind both
+        inside = podman("exec", name, "/opt/venv/bin/python", "-c", "import os, torch; print(os.getuid(), torch.version.cuda)")
+        uid, cuda = inside.stdout.split()
+        assert uid != "0" and cuda == "None", inside.stdout + inside.stderr
+        t0 = time.monotonic()
+        stopped = podman("stop", "--time", str(int(GRACE_S) + 15), name)  # SIGTERM, and SIGKILL only after the grace
+        assert stopped.returncode == 0, stopped.stderr
+        assert podman("inspect", "--format", "{{.State.ExitCode}}", name).stdout.strip() == "0", podman("logs", name).stderr[-3000:]
+        assert time.monotonic() - t0 < GRACE_S
+    finally:
+        podman("rm", "--force", name)
