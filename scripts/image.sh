@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# Build the serving image (Dockerfile) with podman and print its size. The base is Debian bookworm
-# with Python 3.11, made by mmdebstrap from Debian's packages alone and imported as
-# localhost/scenegrasp-base:bookworm (once; no image registry is needed).
-#   scripts/image.sh [--host-pip] [TAG]    (TAG default localhost/scenegrasp:latest)
+# Build the serving image (Dockerfile) with podman and print its size. The base is Debian SUITE
+# (bookworm, the default: Python 3.11; trixie: Python 3.13), made by mmdebstrap from Debian's
+# packages alone and imported as localhost/scenegrasp-base:SUITE (once; no image registry is needed).
+#   scripts/image.sh [--host-pip] [--debian SUITE] [TAG]    (TAG default localhost/scenegrasp:latest)
 # --host-pip: the build sees this host's pip configuration and every local path it names (a
 # wheel folder, a file:// index, a CA bundle, a constraints file), read-only, and takes torch
 # from there instead of PyTorch's CPU index: for a build host that reaches only its own package
@@ -10,15 +10,21 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/common.sh
-HOST_PIP=0
-if [ "${1:-}" = "--host-pip" ]; then HOST_PIP=1; shift; fi
+HOST_PIP=0 SUITE=bookworm
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --host-pip) HOST_PIP=1; shift ;;
+    --debian) SUITE=$2; shift 2 ;;
+    *) break ;;
+  esac
+done
 TAG=${1:-localhost/scenegrasp:latest}
-BASE=localhost/scenegrasp-base:bookworm
+BASE=localhost/scenegrasp-base:$SUITE
 install_debs podman runc mmdebstrap uidmap
 export CONTAINERS_CONF=${CONTAINERS_CONF:-$PWD/deploy/podman/containers.conf}
 if ! podman image exists "$BASE"; then
   tmp=$(mktemp -d)
-  mmdebstrap --quiet --variant=apt --include=python3,python3-venv,ca-certificates,passwd bookworm "$tmp/base.tar"
+  mmdebstrap --quiet --variant=apt --include=python3,python3-venv,ca-certificates,passwd "$SUITE" "$tmp/base.tar"
   podman import --quiet "$tmp/base.tar" "$BASE" >/dev/null
   rm -rf "$tmp"
 fi

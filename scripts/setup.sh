@@ -4,8 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/common.sh
-install_debs libusb-1.0-0 libgomp1 libgl1 libegl1 libx11-6 libgles2 libosmesa6 chromium openssl  # open3d (libusb, OpenMP, GL, EGL,
-# X11); headless MuJoCo (EGL, GLES, OSMesa); Chromium for the viewer page's browser test; openssl for the TLS test
+install_debs $OPEN3D_DEBS libgles2 libosmesa6 chromium openssl  # open3d's; headless MuJoCo (EGL, GLES, OSMesa);
+# Chromium for the viewer page's browser test; openssl for the TLS test
 venv_with_torch .venv
 .venv/bin/pip install -q -c constraints.txt -e ./client -e ".[serve,sim,train,cluster,test]"  # the tested versions
 echo "set-up done: $(.venv/bin/python -c 'import scenegrasp, torch, mujoco; print("scenegrasp", scenegrasp.__version__, "torch", torch.__version__, "mujoco", mujoco.__version__)')"

@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/common.sh
 VENV=${1:-.venv-serve}
-install_debs libusb-1.0-0 libgomp1 libgl1 libegl1 libx11-6  # what open3d's library links against
+install_debs $OPEN3D_DEBS
 venv_with_torch "$VENV"
 # the client on the same command line satisfies the server's scenegrasp-client requirement
 "$VENV/bin/pip" install -q -c constraints.txt ./client ".[serve]"  # the tested versions
