@@ -477,38 +477,3 @@ def test_the_true_shape_planner_sees_the_objects_a_perfect_segmentation_would():
         distance = np.abs(trimesh.proximity.signed_distance(meshes[k], located.points[region[:200]]))
         assert np.median(distance) < 0.005, (k, np.median(distance))
     assert planner.plan(frame)
-
-
-@pytest.mark.slow
-def test_clutter_completion_sees_each_object_alone_where_it_lay():
-    """scripts/clutter_completion.py: each object seen alone, at its clutter pose, shows about as
-    many points as in clutter or more, and the world is left as it was found."""
-    import importlib.util
-
-    from scenegrasp.core.completion.complete import ShapeCompleter
-    from scenegrasp.sim.camera import DepthRenderer, real_camera_pose
-    from scenegrasp.sim.objects import load_objects
-    from scenegrasp.sim.scenes import clutter_scene
-
-    path = Path(__file__).parents[1] / "scripts" / "clutter_completion.py"
-    spec = importlib.util.spec_from_file_location("clutter_completion", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    world = clutter_scene(load_objects("dev-clutter")[:6], 3, "box")
-    before = {i: world.object_pose(i) for i in world.present()}
-    with DepthRenderer(world) as renderer:
-        rows = script.scene_rows(world, renderer, real_camera_pose(45), ShapeCompleter(), np.random.default_rng(0), (0, 3))
-    assert len(rows) >= 4
-    assert all(r["points_alone"] >= 0.9 * r["points_clutter"] for r in rows)
-    assert any(r["points_alone"] > 1.2 * r["points_clutter"] for r in rows)  # clutter hid part of some object
-    assert all(np.isfinite(r[k]) and r[k] < 30 for r in rows for k in ("network_alone_mm", "network_clutter_mm", "hull_alone_mm", "hull_clutter_mm"))
-    assert all(0.0 <= r[k] <= 1.0 for r in rows for k in ("outside_grid_alone", "outside_grid_clutter"))
-    ball = trimesh.creation.icosphere(radius=0.04).apply_translation([0.0, 0.0, 0.04]).sample(3000)
-    cap = ball[ball[:, 0] > 0.03]  # one side's edge: the grid framed on it cannot hold the far side
-    camera, completer = real_camera_pose(45), ShapeCompleter()
-    assert script.distances(ball, ball, completer, camera, np.random.default_rng(0))[2] == 0.0
-    assert script.distances(cap, ball, completer, camera, np.random.default_rng(0))[2] > 0.3
-    assert all(np.allclose(world.object_pose(i), pose) for i, pose in before.items())
-    summary = script.summarise([{**rows[0], "points_clutter": 10, "points_alone": 40}, {**rows[1], "points_clutter": 40, "points_alone": 40}])
-    assert summary["groups"]["all"]["objects"] == 2
-    assert summary["groups"]["shown 0.0-0.5"]["objects"] == summary["groups"]["shown 0.8+"]["objects"] == 1

@@ -3,7 +3,7 @@ them for one frame (one STG and one SAG plan). It measured whether a CPU inferen
 would pay (docs/results.md, latency); neither is a dependency of the service, so install them first:
 
     .venv/bin/pip install onnxruntime openvino onnx
-    .venv/bin/python scripts/try_runtimes.py tests/data/mustard_45.npz docs/bench/latency/runtimes.json
+    .venv/bin/python research/try_runtimes.py tests/data/mustard_45.npz docs/bench/latency/runtimes.json
 
 Each network is exported to ONNX (the completion with its four dropout masks as inputs, the
 way mc_samples feeds them, at the pipeline's T). Each runtime runs in a process of its own, as it

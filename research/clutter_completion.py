@@ -18,7 +18,7 @@ than MIN_REGION_POINTS points in either view are left out, as the pipeline leave
 
 Printed: the mean Chamfer in clutter and alone, network and hull, overall and by the share of
 the object's points that clutter still shows (clutter points / alone points). Every object's row
-goes to ``--out``. Run: ``python scripts/clutter_completion.py --scenes 30 --out F.json``.
+goes to ``--out``. Run: ``python research/clutter_completion.py --scenes 30 --out F.json``.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ With ``--objects train --first-split --subset N`` (new views of objects the netw
 shows whether the network fits its own training objects better than val (a generalisation gap)
 or no better (it underfits, or the crops do not show what decides the label).
 
-Run: ``python scripts/label_ceiling.py --objects val --model top --views-per-object 2 --out F.json``.
+Run: ``python research/label_ceiling.py --objects val --model top --views-per-object 2 --out F.json``.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ true mesh at the unperturbed pose:
 - width_m, mass_kg.
 
 Then prints, for each term, the ROC AUC of "held" against it among grasps that closed on the
-object (the drops), and among all executed grasps. Run: ``python scripts/label_study.py --out F.json``.
+object (the drops), and among all executed grasps. Run: ``python research/label_study.py --out F.json``.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ tested on the true mesh with the jaws at the full stroke, as the trial opens the
 Each cause is split by the grasp's rating: the paper's protocol executes the best grasp whatever
 its rating, while the robot loop executes only grasps rated MIN_QUALITY or more. Prints the
 counts and writes every trial's cause to ``--out``. Run:
-``python scripts/closes_on_nothing.py RESULTS.json --planner stg --out F.json``.
+``python research/closes_on_nothing.py RESULTS.json --planner stg --out F.json``.
 """
 
 from __future__ import annotations

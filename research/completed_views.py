@@ -24,7 +24,7 @@ the completed view also gets candidates of its own, made on the completed mesh a
 makes them on a true one (gqcnn_data.label_view with ``truth``), labelled on the true mesh: the
 network's figures on those against their true labels, and the best-rated one per view.
 
-Run: ``python scripts/completed_views.py --objects val --views-per-object 2 --out F.json``.
+Run: ``python research/completed_views.py --objects val --views-per-object 2 --out F.json``.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ and rated high against the completed shape's own label when that is low too.
 
 The rounds are the benchmark's (harness.run_clutter, same seeds), so the same command gives the
 same attempts as ``bench clutter``. Prints the counts and writes every failed grasp to ``--out``.
-Run: ``python scripts/clutter_failures.py --planner stg --objects val --scenes 30 --out F.json``.
+Run: ``python research/clutter_failures.py --planner stg --objects val --scenes 30 --out F.json``.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ protocol places it (its most probable stable pose, yaw 0, settled):
    from above along a line through the object's middle (every 2 cm), and the same policy's
    candidates on its top view, with how many are collision-free on the completed mesh.
 
-Run: ``python scripts/top_view_probe.py --prefix shape_bowl``.
+Run: ``python research/top_view_probe.py --prefix shape_bowl``.
 """
 
 from __future__ import annotations
