@@ -1,7 +1,8 @@
 # Sourced by setup.sh and setup_serve.sh: the Debian packages and a virtual environment with torch.
 
-# the Debian libraries open3d's library links against (a slim image has none of them)
-OPEN3D_DEBS="libusb-1.0-0 libgomp1 libgl1 libegl1 libx11-6"
+# the Debian libraries open3d's library links against (a slim image has none of them; libidn2:
+# open3d's full build, which Python 3.12 and later take)
+OPEN3D_DEBS="libusb-1.0-0 libgomp1 libgl1 libegl1 libx11-6 libidn2-0"
 
 # install_debs PKG...: the Debian packages not yet installed (sudo when not root)
 install_debs() {

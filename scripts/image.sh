@@ -55,5 +55,6 @@ PY
 )
 fi
 podman build --quiet "${args[@]}" . >/dev/null
+podman image prune --force >/dev/null  # the layers an earlier build of TAG left untagged
 size=$(podman image inspect --format '{{.Size}}' "$TAG")
 echo "built $TAG: $((size / 1000000)) MB"

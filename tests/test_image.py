@@ -1,6 +1,9 @@
 """The serving image, built with podman (scripts/image.sh) and run as a user runs it: ready, plans
 over HTTP and gRPC from a client outside the container, CPU-only, not root, and drains and exits
-0 on SIGTERM."""
+0 on SIGTERM.
+
+SCENEGRASP_IMAGE_SUITES (default bookworm) names the Debian bases to build it on: bookworm has
+Python 3.11, trixie 3.13 (CI builds both, the second apart from the suite: .ci/run)."""
 
 import os
 import subprocess
@@ -17,7 +20,12 @@ from scenegrasp_client import PlannerClient
 
 pytestmark = [pytest.mark.slow, pytest.mark.container]
 ROOT = Path(__file__).resolve().parents[1]
-TAG = "localhost/scenegrasp:test"
+SUITES = os.environ.get("SCENEGRASP_IMAGE_SUITES", "bookworm").split(",")
+PYTHON = {"bookworm": "3.11", "trixie": "3.13"}
+# No CPU build of torch for Python 3.13 is on the package mirror CI reaches (PyTorch's own CPU
+# index has one), so the trixie image takes PyPI's torch, the CUDA build: it is checked for the
+# Python it serves on, not for being CPU-only.
+CPU_ONLY = {"bookworm": True, "trixie": False}
 CONF = {"CONTAINERS_CONF": str(ROOT / "deploy/podman/containers.conf")}
 
 
@@ -25,16 +33,19 @@ def podman(*args, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run(["podman", *args], capture_output=True, text=True, env=os.environ | CONF, **kwargs)
 
 
-@pytest.fixture(scope="module")
-def image() -> str:
-    """The image, built from this checkout (the host's pip configuration passed in: --host-pip)."""
-    build = subprocess.run(["bash", "scripts/image.sh", "--host-pip", TAG], cwd=ROOT, capture_output=True, text=True, timeout=2400)
+@pytest.fixture(scope="module", params=SUITES)
+def image(request) -> tuple[str, str]:
+    """(Debian suite, tag) of the image built from this checkout on that suite (the host's pip
+    configuration passed in: --host-pip)."""
+    suite, tag = request.param, f"localhost/scenegrasp:test-{request.param}"
+    build = subprocess.run(["bash", "scripts/image.sh", "--host-pip", "--debian", suite, tag], cwd=ROOT, capture_output=True, text=True, timeout=2400)
     assert build.returncode == 0, build.stdout[-2000:] + build.stderr[-4000:]
     print(build.stdout.strip())  # the image's size (pytest -s shows it)
-    return TAG
+    return suite, tag
 
 
 def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image):
+    suite, tag = image
     http_port, grpc_port = free_ports(2)
     name = f"scenegrasp-test-{http_port}"
     started = podman(
@@ -44,7 +55,7 @@ def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image):
         name,
         "--network",
         "host",
-        image,
+        tag,
         "serve",
         "--host",
         "127.0.0.1",
@@ -60,8 +71,10 @@ def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image):
         deadline = time.monotonic() + 300
         while True:
             try:
-                if requests.get(f"http://127.0.0.1:{http_port}/readyz", timeout=2).status_code == 200:
+                ready = requests.get(f"http://127.0.0.1:{http_port}/readyz", timeout=2)
+                if ready.status_code == 200:
                     break
+                assert not ready.json().get("error"), f"the networks did not load: {ready.json()['error']}"
             except requests.ConnectionError:
                 pass
             assert time.monotonic() < deadline, "not ready in 300 s:\n" + podman("logs", name).stderr[-3000:]
@@ -75,9 +88,12 @@ def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image):
         for answer in answers:
             assert answer.grasps and all(0 < g.width <= 0.08 for g in answer.grasps)
         assert np.allclose(answers[0].grasps[0].pose, answers[1].grasps[0].pose, atol=1e-6)  # one planner behind both
-        inside = podman("exec", name, "/opt/venv/bin/python", "-c", "import os, torch; print(os.getuid(), torch.version.cuda)")
-        uid, cuda = inside.stdout.split()
-        assert uid != "0" and cuda == "None", inside.stdout + inside.stderr
+        inside = podman(
+            "exec", name, "/opt/venv/bin/python", "-c", "import os, platform, torch; print(os.getuid(), platform.python_version(), torch.version.cuda)"
+        )
+        uid, python, cuda = inside.stdout.split()
+        assert uid != "0" and python.startswith(PYTHON[suite] + "."), inside.stdout + inside.stderr
+        assert cuda == "None" or not CPU_ONLY[suite], f"the {suite} image's torch is a CUDA build ({cuda})"
         t0 = time.monotonic()
         stopped = podman("stop", "--time", str(int(GRACE_S) + 15), name)  # SIGTERM, and SIGKILL only after the grace
         assert stopped.returncode == 0, stopped.stderr
