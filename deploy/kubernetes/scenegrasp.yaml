@@ -57,8 +57,8 @@ spec:  # no replicas: the autoscaler sets them (an apply would reset them)
           env:
             - {name: OMP_NUM_THREADS, value: "2"}  # torch's threads = the CPUs requested below
           resources:
-            requests: {cpu: "2", memory: 2560Mi}  # one CPU replica, two workers: level at 2.0-2.1 GB over real frames, 0.9 GB over simulated ones (docs/deployment.md, "Memory")
-            limits: {memory: 3Gi}  # CPU: peaks of 2.3 GB over real frames; a CUDA process holds more (its runtime): measure it before setting a GPU pod's
+            requests: {cpu: "2", memory: 2Gi}  # one CPU replica, two workers: level at 1.65-1.70 GB over an hour of real frames, 0.9 GB over simulated ones (docs/deployment.md, "Memory")
+            limits: {memory: 2560Mi}  # CPU: a peak of 1.77 GB over real frames; a CUDA process holds more (its runtime): measure it before setting a GPU pod's
           # liveness: the process answers (/healthz is open, needs no token, never waits on a plan)
           livenessProbe:
             httpGet: {path: /healthz, port: http}
