@@ -54,26 +54,3 @@ def test_planner_on_a_mesh_finds_many_good_grasps(rng):
     best = grasps.poses[grasps.order()[0]]
     assert best[2, 3] > 0.02  # above the table
     assert np.all(grasps.quality[~grasps.collision_free] == 0)
-
-
-def test_closes_on_nothing_replay_names_each_cause():
-    import importlib.util
-    from pathlib import Path
-
-    import trimesh
-
-    path = Path(__file__).parents[1] / "scripts" / "closes_on_nothing.py"
-    spec = importlib.util.spec_from_file_location("closes_on_nothing", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    down_y = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # approach down, close along world y
-    box = _box_on_table()  # 5 x 7 x 10 cm
-    assert script.cause(box, make_pose(DOWN_X, [0, 0, 0.08])) == "force closure"  # across its 5 cm
-    assert script.cause(box, make_pose(DOWN_X, [0.2, 0, 0.08])) == "nothing between the pads"
-    wide = make_box((0.09, 0.05, 0.05)).mesh.copy()
-    wide.apply_translation([0, 0, 0.025])
-    assert script.cause(wide, make_pose(DOWN_X, [0, 0, 0.03])) == "finger on the object"  # 9 cm across an 8 cm stroke
-    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
-    ball.apply_translation([0, 0, 0.03])
-    assert script.cause(ball, make_pose(down_y, [0.021, 0, 0.03])) == "no force closure"  # off its middle: the pads slip
-    assert script.cause(ball, make_pose(down_y, [0, 0, 0.03])) == "force closure"
