@@ -32,27 +32,8 @@ args=(--network host --build-arg "BASE=$BASE" --tag "$TAG")
 if [ "$HOST_PIP" = 1 ]; then
   conf=$(mktemp -d)
   trap 'rm -rf "$conf"' EXIT
-  args+=(--build-arg TORCH_INDEX_URL= --volume "$conf/pip.conf:/etc/pip.conf:ro")
-  while read -r path; do args+=(--volume "$path:$path:ro"); done < <(python3 - "$conf/pip.conf" <<'PY'
-# pip's merged configuration (its files and PIP_* variables) as one pip.conf, and the local paths it names
-import configparser, os, subprocess, sys
-merged, paths = configparser.ConfigParser(), set()
-for line in subprocess.run([sys.executable, "-m", "pip", "config", "list"], capture_output=True, text=True, check=True).stdout.splitlines():
-    key, _, value = line.partition("=")
-    section, _, name = key.removeprefix(":env:").rpartition(".")
-    section = section or "global"
-    value = value.strip("'\"")
-    merged.setdefault(section, {})
-    merged[section][name] = value
-    for token in value.split():  # a file:// index links its files beside it, in the folder above
-        path = os.path.dirname(token.removeprefix("file://").rstrip("/")) if token.startswith("file://") else token
-        if path.startswith("/") and os.path.exists(path):
-            paths.add(path)
-with open(sys.argv[1], "w") as f:
-    merged.write(f)
-print("\n".join(sorted(paths)))
-PY
-)
+  args+=(--build-arg TORCH_INDEX_URL=)
+  while read -r volume; do args+=(--volume "$volume"); done < <(python3 scripts/host_pip.py "$conf/pip.conf")
 fi
 podman build --quiet "${args[@]}" . >/dev/null
 podman image prune --force >/dev/null  # the layers an earlier build of TAG left untagged

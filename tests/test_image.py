@@ -1,12 +1,14 @@
 """The serving image, built with podman (scripts/image.sh) and run as a user runs it: ready, plans
 over HTTP and gRPC from a client outside the container, CPU-only, not root, and drains and exits
-0 on SIGTERM.
+0 on SIGTERM; and the client wheel alone, in a container of the same Debian's Python, plans
+against it.
 
 SCENEGRASP_IMAGE_SUITES (default bookworm) names the Debian bases to build it on: bookworm has
 Python 3.11, trixie 3.13 (CI builds both, the second apart from the suite: .ci/run)."""
 
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -44,7 +46,38 @@ def image(request) -> tuple[str, str]:
     return suite, tag
 
 
-def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image):
+CLIENT_PLAN = """
+import importlib.util, json, platform, sys
+import numpy as np
+from scenegrasp_client import PlannerClient
+frame = np.load("/frame.npz")
+for url in sys.argv[1:]:
+    answer = PlannerClient(url).plan(frame["depth"], frame["K"], frame["camera_pose"], method="stg", cell=json.loads(str(frame["cell"])))
+    assert answer.grasps, f"no grasp from {url}"
+print(platform.python_version(), importlib.util.find_spec("torch") is None)
+"""
+
+
+def client_alone(suite: str, urls: list[str], tmp_path: Path) -> tuple[str, str]:
+    """The client wheel alone (built here) in a new virtual environment of the suite's Debian base,
+    which has Debian's Python and nothing else, planning the simulated frame at ``urls``: (its
+    Python version, whether torch is absent), after asserting that every plan had grasps."""
+    built = subprocess.run([sys.executable, "-m", "build", "--wheel", "--outdir", str(tmp_path), "client"], cwd=ROOT, capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr[-3000:]
+    (tmp_path / "plan.py").write_text(CLIENT_PLAN)
+    volumes = subprocess.run(
+        ["python3", "scripts/host_pip.py", str(tmp_path / "pip.conf")], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    mounts = [f"{tmp_path}:/client:ro", f"{ROOT / 'tests/data/mustard_45.npz'}:/frame.npz:ro", *volumes]
+    command = "python3 -m venv /tmp/c && /tmp/c/bin/pip install -q /client/scenegrasp_client-*.whl && /tmp/c/bin/python /client/plan.py " + " ".join(urls)
+    ran = podman("run", "--rm", "--network", "host", *(f"--volume={m}" for m in mounts), f"localhost/scenegrasp-base:{suite}", "sh", "-c", command, timeout=900)
+    assert ran.returncode == 0, ran.stdout[-2000:] + ran.stderr[-3000:]
+    python, no_torch = ran.stdout.split()[-2:]
+    return python, no_torch
+
+
+def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image, tmp_path):
+    """Also the robot side: the client alone, on the suite's Python, plans against the image."""
     suite, tag = image
     http_port, grpc_port = free_ports(2)
     name = f"scenegrasp-test-{http_port}"
@@ -94,6 +127,8 @@ def test_the_image_serves_http_and_grpc_and_drains_on_sigterm(image):
         uid, python, cuda = inside.stdout.split()
         assert uid != "0" and python.startswith(PYTHON[suite] + "."), inside.stdout + inside.stderr
         assert cuda == "None" or not CPU_ONLY[suite], f"the {suite} image's torch is a CUDA build ({cuda})"
+        python, no_torch = client_alone(suite, [f"http://127.0.0.1:{http_port}", f"grpc://127.0.0.1:{grpc_port}"], tmp_path)
+        assert python.startswith(PYTHON[suite] + ".") and no_torch == "True"
         t0 = time.monotonic()
         stopped = podman("stop", "--time", str(int(GRACE_S) + 15), name)  # SIGTERM, and SIGKILL only after the grace
         assert stopped.returncode == 0, stopped.stderr
