@@ -36,6 +36,8 @@ if [ "$HOST_PIP" = 1 ]; then
   while read -r volume; do args+=(--volume "$volume"); done < <(python3 scripts/host_pip.py "$conf/pip.conf")
 fi
 podman build --quiet "${args[@]}" . >/dev/null
-podman image prune --force >/dev/null  # the layers an earlier build of TAG left untagged
+# the layers an earlier build of TAG left untagged (housekeeping: a layer that a build container,
+# such as an interrupted build's, still holds stays)
+podman image prune --force >/dev/null 2>&1 || echo "some untagged layers are still in use; they stay" >&2
 size=$(podman image inspect --format '{{.Size}}' "$TAG")
 echo "built $TAG: $((size / 1000000)) MB"
